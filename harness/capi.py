@@ -1,0 +1,98 @@
+"""MuJoCo's C functions callable from compiled (numba) loops, and raw views of MjData.
+
+The engine's per-step work is ~3–5 µs; a Python loop around it adds about as much again
+(attribute lookups, small numpy assignments). The harness's hot loops (cross-check states,
+closed-loop steps) therefore run inside numba functions that call ``mj_step``,
+``mj_forward``, ``mj_inverse`` and ``mj_fullM`` directly through ctypes function pointers
+of the same ``libmujoco`` the Python bindings use, on the same ``MjModel``/``MjData``.
+
+``time_view`` gives a writable float64 view of ``mjData.time`` (MuJoCo's Python bindings
+expose it only as a Python float), so compiled loops can detect the engine's silent reset
+(time jumps back to 0). Its address is derived from ``mjData.energy``, which follows
+``time`` in the struct, and verified against the bindings with a sentinel at load time.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+
+import mujoco
+import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
+
+_LIB_NAME = f"libmujoco.so.{mujoco.__version__}"
+_lib = ctypes.CDLL(os.path.join(os.path.dirname(mujoco.__file__), _LIB_NAME))
+
+
+def _addr(name: str) -> int:
+    return int(ctypes.cast(getattr(_lib, name), ctypes.c_void_p).value)
+
+
+# Function addresses, passed to compiled loops as plain integers (keeps them cacheable: a
+# ctypes object inside a numba function would pin this process's addresses into the cache).
+MJ_STEP = _addr("mj_step")
+MJ_FORWARD = _addr("mj_forward")
+MJ_INVERSE = _addr("mj_inverse")
+MJ_FULLM = _addr("mj_fullM")
+
+
+@intrinsic
+def call2(typingctx, fptr, a, b):
+    """Calls ``void f(void*, void*)`` at address ``fptr`` (e.g. mj_step(m, d))."""
+    sig = types.void(types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        i8p = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i8p])
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(f, [builder.inttoptr(args[1], i8p), builder.inttoptr(args[2], i8p)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def call3(typingctx, fptr, a, b, c):
+    """Calls ``void f(void*, void*, void*)`` at address ``fptr`` (e.g. mj_fullM(m, d, dst))."""
+    sig = types.void(types.int64, types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        i8p = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [i8p, i8p, i8p])
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(f, [builder.inttoptr(a, i8p) for a in args[1:]])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+def address(obj) -> int:
+    """Raw pointer of an MjModel or MjData."""
+    return int(obj._address)
+
+
+def array_address(arr: np.ndarray) -> int:
+    return int(arr.__array_interface__["data"][0])
+
+
+def time_view(data: mujoco.MjData) -> np.ndarray:
+    """A (1,) float64 array aliasing ``data.time``; valid while ``data`` lives.
+
+    Raises:
+      RuntimeError: the struct layout is not the one this module expects (other MuJoCo).
+    """
+    addr = array_address(data.energy) - 8
+    view = np.frombuffer((ctypes.c_double * 1).from_address(addr), dtype=np.float64)
+    saved = data.time
+    try:
+        for sentinel in (1234.5678, -0.25):
+            data.time = sentinel
+            if view[0] != sentinel:
+                raise RuntimeError("mjData.time is not where harness.capi expects it "
+                                   f"(MuJoCo {mujoco.__version__}); the pinned version is required")
+    finally:
+        data.time = saved
+    return view

@@ -1,0 +1,103 @@
+"""A plant: one compiled MuJoCo model together with its analytic twin and parameters.
+
+``load_plant`` is the one way the harness gets a model: from the registered MJCF (optionally
+with PyMJCF variant changes) or from a user's MJCF file, always validated against the named
+analytic model and with the analytic parameters read back from the compiled model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import mujoco
+import numpy as np
+
+import models
+from harness.errors import ModelError
+from models import base
+
+
+@dataclasses.dataclass(frozen=True)
+class Plant:
+    """Immutable description of one plant (create an MjData per run from ``model``)."""
+
+    name: str
+    """Analytic model name (``two_link_arm`` or ``mass_on_car``)."""
+    module: ModuleType
+    """The analytic module (M, C, G, passive, kernels)."""
+    model: mujoco.MjModel
+    """Compiled engine model."""
+    params: Any
+    """The analytic parameters read back from ``model`` (the module's frozen ``Params``)."""
+    xml: str
+    """The exact MJCF text that was compiled (logged as an attachment)."""
+    source: str
+    """Where the MJCF came from: the registered file or a user's path, plus variant changes."""
+    variant: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def nv(self) -> int:
+        return self.model.nv
+
+    @property
+    def xml_sha256(self) -> str:
+        return hashlib.sha256(self.xml.encode()).hexdigest()
+
+
+def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict | None = None,
+               timestep: float | None = None, integrator: str | None = None) -> Plant:
+    """Loads, validates and pairs a model with its analytic twin.
+
+    Args:
+      name: registered analytic model name.
+      mjcf_path: a user's MJCF to use instead of the registered file.
+      variant: PyMJCF changes understood by the module's ``build`` (e.g. ``payload_mass``).
+      timestep: overrides ``<option timestep>`` [s] when given.
+      integrator: overrides ``<option integrator>`` (``Euler``, ``implicit``, ``implicitfast``, ``RK4``).
+
+    Raises:
+      InputError / ModelError: unknown name, unreadable MJCF, a model that does not fit.
+    """
+    module = models.get(name)
+    variant = dict(variant or {})
+    unknown = sorted(set(variant) - set(module.VARIANT_KEYS))
+    if unknown:
+        raise ModelError(f"{name}: unknown variant key {unknown[0]!r} (known: {', '.join(module.VARIANT_KEYS)})")
+    if mjcf_path is not None:
+        model = base.compile_path(mjcf_path)  # MuJoCo's own message first, with its line.
+        root = base.load_root(mjcf_path)
+        source = str(mjcf_path)
+    else:
+        root = None
+        source = str(module.XML_PATH)
+    root = module.build(root=root, **variant)
+    if timestep is not None:
+        root.option.timestep = timestep
+    if integrator is not None:
+        root.option.integrator = integrator
+    xml = root.to_xml_string()
+    model = base.compile_root(root)
+    params = module.params_from_model(model)
+    if variant:
+        source += " with " + ", ".join(f"{k}={v}" for k, v in sorted(variant.items()))
+    return Plant(name=name, module=module, model=model, params=params, xml=xml, source=source,
+                 variant=variant)
+
+
+INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+               "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+               "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+
+
+def set_integrator(model: mujoco.MjModel, integrator: str, timestep: float) -> None:
+    """Sets integrator and timestep on a compiled model in place (validated)."""
+    if integrator not in INTEGRATORS:
+        raise ModelError(f"unknown integrator {integrator!r} (known: {', '.join(INTEGRATORS)})")
+    if not np.isfinite(timestep) or timestep <= 0:
+        raise ModelError(f"timestep must be a positive finite number, got {timestep!r}")
+    model.opt.integrator = INTEGRATORS[integrator]
+    model.opt.timestep = timestep

@@ -1,0 +1,29 @@
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("MUJOCO_GL", "disable")
+
+
+@pytest.fixture(scope="session")
+def arm_plant():
+    from harness.plant import load_plant
+
+    return load_plant("two_link_arm")
+
+
+@pytest.fixture(scope="session")
+def car_plant():
+    from harness.plant import load_plant
+
+    return load_plant("mass_on_car")
+
+
+def run_cli(*args, timeout=300):
+    """Runs ``python -m harness ARGS`` in a subprocess; returns CompletedProcess."""
+    return subprocess.run([sys.executable, "-m", "harness", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=timeout)

@@ -1,0 +1,92 @@
+"""Engine comparisons: pass on the registered models, fail when the analytic side is wrong."""
+
+import numpy as np
+import pytest
+
+from harness import crosscheck
+from harness.errors import EngineError
+from harness.plant import load_plant
+
+
+@pytest.fixture(scope="module", params=["two_link_arm", "mass_on_car"])
+def checked(request):
+    plant = load_plant(request.param)
+    s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, 300, 7))
+    return plant, s, {r.name: r for r in crosscheck.compare(plant, s)}
+
+
+def test_all_comparisons_pass_with_their_controls_failing(checked):
+    _, _, results = checked
+    assert set(results) == {"mass_matrix", "bias", "passive", "inverse_dynamics"}
+    for r in results.values():
+        assert r.within_tolerance, (r.name, r.max_rel_error)
+        assert r.control.failed, (r.name, r.control)
+        assert r.control.max_rel_error > r.tolerance
+        assert r.passed
+
+
+def test_done_when_thresholds(checked):
+    _, _, results = checked
+    assert results["mass_matrix"].max_rel_error <= 1e-8
+    assert results["bias"].max_rel_error <= 1e-10
+    assert results["passive"].max_rel_error <= 1e-10
+
+
+def test_dropping_the_tip_inertia_is_detected():
+    """The tolerance sits below the 1e-9 kg m² point-mass inertia: leaving it out fails."""
+    plant = load_plant("two_link_arm")
+    s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, 100, 1))
+    no_inertia = plant.params.replace(I1=0.0, I2=0.0)
+    bad = crosscheck.analytic_terms(plant, no_inertia, s)["mass_matrix"]
+    from harness.checks import relative_errors
+
+    _, rel = relative_errors(bad, s.M, crosscheck.FLOOR)
+    assert rel > crosscheck.TOLERANCE
+
+
+def test_unmodelled_armature_fails_the_mass_matrix_check(tmp_path):
+    from models import two_link_arm as arm
+
+    path = tmp_path / "armature.xml"
+    path.write_text(arm.XML_PATH.read_text().replace('armature="0"', 'armature="0.01"'))
+    plant = load_plant("two_link_arm", mjcf_path=path)
+    s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, 50, 1))
+    results = {r.name: r for r in crosscheck.compare(plant, s)}
+    assert not results["mass_matrix"].passed
+    assert not results["inverse_dynamics"].passed
+    assert results["bias"].passed
+
+
+def test_non_finite_states_are_rejected_before_the_engine_sees_them():
+    from harness.errors import InputError
+
+    plant = load_plant("two_link_arm")
+    q = np.array([[0.0, 0.0], [np.nan, 0.0]])
+    with pytest.raises(InputError, match="non-finite"):
+        crosscheck.engine_samples(plant, q, np.zeros_like(q), np.zeros_like(q))
+    with pytest.raises(InputError, match="1e10"):
+        crosscheck.engine_samples(plant, np.zeros_like(q), np.full_like(q, 1e11), np.zeros_like(q))
+
+
+def test_engine_warning_becomes_an_error():
+    """A huge acceleration in mj_inverse's state is a MuJoCo warning; the harness raises."""
+    import mujoco
+    from harness import engine
+
+    plant = load_plant("two_link_arm")
+    data = mujoco.MjData(plant.model)
+    before = engine.warning_counts(data)
+    data.qvel[:] = [1e11, 0]
+    mujoco.mj_step(plant.model, data)
+    with pytest.raises(EngineError, match="BADQVEL"):
+        engine.raise_on_warnings(data, before, "a test step")
+
+
+def test_relative_error_floor():
+    from harness.checks import relative_errors
+
+    a, r = relative_errors(np.array([[1e-12]]), np.array([[0.0]]), 1.0)
+    assert a == 1e-12 and r == 1e-12
+    a, r = relative_errors(np.array([[110.0]]), np.array([[100.0]]), 1.0)
+    assert r == pytest.approx(0.1)
+    assert relative_errors(np.array([[np.nan]]), np.array([[1.0]]), 1.0) == (float("inf"), float("inf"))
