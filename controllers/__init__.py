@@ -1,0 +1,30 @@
+"""Control laws, one per file (see ``controllers/base.py`` for what each provides)."""
+
+
+from __future__ import annotations
+
+import harness._numba_cache  # noqa: F401  (before numba: source-keyed kernel cache)
+
+import importlib
+from types import ModuleType
+
+from harness.errors import InputError
+
+LAWS = {
+    "nfctsm": "controllers.nfctsm",
+    "funnel-blr2018": "controllers.funnel_blr2018",
+    "funnel-bir2021": "controllers.funnel_bir2021",
+    "funnel-hackl2013": "controllers.funnel_hackl2013",
+    "computed-torque": "controllers.computed_torque",
+}
+
+
+def get(name: str) -> ModuleType:
+    """The module of a registered law."""
+    if name not in LAWS:
+        import difflib
+
+        near = difflib.get_close_matches(name, list(LAWS), n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise InputError(f"unknown controller law {name!r} (known: {', '.join(LAWS)}){hint}")
+    return importlib.import_module(LAWS[name])

@@ -54,7 +54,125 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--no-accuracy", action="store_true", help="skip the integrator accuracy study")
     v.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     v.set_defaults(func=cmd_validate)
+
+    ls = sub.add_parser("list", help="list the registered scenarios")
+    ls.add_argument("--json", action="store_true")
+    ls.set_defaults(func=cmd_list)
+
+    r = sub.add_parser("run", help="run a scenario on one backend",
+                       description="Run a registered scenario (or a TOML file) closed loop on the engine "
+                                   "(mj_step, sampled controller), engine-ode (stiff solver, MuJoCo "
+                                   "forward dynamics) or analytic (stiff solver, analytic plant).")
+    r.add_argument("scenario", help="registered name (see 'harness list') or FILE.toml")
+    r.add_argument("--backend", default="engine", help="engine, engine-ode or analytic (default: engine)")
+    r.add_argument("--duration", type=float, metavar="S", help="override simulation.duration [s]")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+                   help="override a scenario key, e.g. --set controller.epsilon=0.01 (repeatable)")
+    r.add_argument("--out", metavar="DIR", help="folder for the run's log (default: logs/)")
+    r.add_argument("--json", action="store_true", help="print one JSON object")
+    r.add_argument("--show-config", action="store_true", help="print the resolved scenario and exit")
+    r.add_argument("--find-max-period", action="store_true",
+                   help="bisect the engine's largest stable control period (timestep = period)")
+    r.add_argument("--period-bounds", type=float, nargs=2, default=(1e-7, 1e-2), metavar=("LOW", "HIGH"),
+                   help="bounds for --find-max-period [s] (default: 1e-7 1e-2)")
+    r.set_defaults(func=cmd_run)
     return parser
+
+
+def cmd_list(args) -> int:
+    from harness import scenario
+
+    rows = []
+    for name, path in scenario.registered().items():
+        raw = scenario.load_file(path)
+        rows.append({"name": name, "model": raw.get("model", {}).get("name"),
+                     "law": raw.get("controller", {}).get("law"),
+                     "description": raw.get("meta", {}).get("description", "")})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+    else:
+        width = max(len(r["name"]) for r in rows)
+        for r in rows:
+            print(f"{r['name']:<{width}}  {r['description']}")
+    return 0
+
+
+def _progress_printer():
+    """A one-line progress bar on stderr, only on a terminal and only after 2 s."""
+    import time
+
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    start = time.monotonic()
+    shown = [False]
+
+    def update(frac):
+        if time.monotonic() - start < 2.0:
+            return
+        shown[0] = True
+        n = int(40 * min(max(frac, 0.0), 1.0))
+        sys.stderr.write(f"\r[{'#' * n}{'.' * (40 - n)}] {100 * frac:5.1f}%")
+        sys.stderr.flush()
+
+    def done():
+        if shown[0]:
+            sys.stderr.write("\r" + " " * 60 + "\r")
+            sys.stderr.flush()
+
+    return update, done
+
+
+def cmd_run(args) -> int:
+    from harness import runner, scenario
+
+    if args.backend not in runner.BACKENDS:
+        raise InputError(f"unknown backend {args.backend!r} (known: {', '.join(runner.BACKENDS)})")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise InputError(f"--duration must be a positive number, got {args.duration!r}")
+    sc = scenario.load(args.scenario, args.overrides, args.duration)
+    if args.show_config:
+        print(scenario.to_toml(sc.config), end="")
+        return 0
+    if args.find_max_period:
+        from harness import periods
+
+        res = periods.find_max_period(sc, *args.period_bounds)
+        if args.json:
+            print(json.dumps(res, indent=2, default=_json_default))
+        else:
+            print(f"{sc.name}: largest stable control period {res['max_stable_period']:.3g} s "
+                  f"(first unstable {res['min_unstable_period']:.3g} s, {res['probes']} probes, "
+                  f"integrator {res['integrator']}, horizon {res['duration']:g} s)")
+        return 0
+    update, done = _progress_printer()
+    try:
+        result = runner.run(sc, args.backend, progress=update)
+    finally:
+        done()
+    if args.json:
+        print(json.dumps(result.to_json(), indent=2, default=_json_default))
+    else:
+        print(_format_run(result))
+    return {"completed": 0, "diverged": 1, "boundary": 1, "interrupted": 130}[result.status]
+
+
+def _format_run(r) -> str:
+    m = r.metrics
+    c = m["constraint"]
+    lines = [f"{r.scenario} on {r.backend}: {r.status} at t = {r.t_end:.6g} s" + (f" ({r.message})" if r.message else ""),
+             f"  max |e|            {', '.join(f'{x:.3e}' for x in m['max_abs_error'])}",
+             f"  final |e| (10 %)   {', '.join(f'{x:.3e}' for x in m['final_abs_error'])}",
+             f"  band violations    {c['violations']} (time {', '.join(f'{x:.3g}' for x in c['violation_time'])} s, "
+             f"first {c['first_violation']}), min margin {', '.join(f'{x:.3e}' for x in c['min_margin'])}",
+             f"  settling time      {m['settling_time']}",
+             f"  peak |u|           {m['peak_abs_u']:.4g}",
+             f"  control energy     {m['control_energy']:.4g}",
+             f"  total variation u  {m['total_variation_u']:.4g}",
+             f"  wall time          {m['wall_time']:.3g} s ({m['steps_per_second']:.4g} {m['steps_kind']}/s)",
+             f"  final state        {r.final_state}"]
+    if r.log:
+        lines.append(f"  log                {r.log}")
+    return "\n".join(lines)
 
 
 def cmd_validate(args) -> int:

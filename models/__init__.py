@@ -1,6 +1,9 @@
 """Plant models: MJCF files paired with their analytic twins (one name per pair)."""
 
+
 from __future__ import annotations
+
+import harness._numba_cache  # noqa: F401  (before numba: source-keyed kernel cache)
 
 import importlib
 from types import ModuleType

@@ -38,6 +38,9 @@ NV = 2
 # Zero initial state (the literature's Part 3 setting).
 QPOS0 = (0.0, 0.0)
 QVEL0 = (0.0, 0.0)
+# Literature / paper Part 3: y_ref = cos t = sin(t + pi/2).
+REFERENCE = {"kind": "sinusoid", "amplitude": [1.0], "omega": [1.0], "phase": [math.pi / 2],
+             "offset": [0.0]}
 # Half-ranges of the cross-check's random states: q [m], q̇ [m/s], q̈ [m/s²].
 SAMPLE_SCALE = (2.0, 5.0, 20.0)
 # Amplitude of the open-loop test inputs (accuracy study, power balance) [N].

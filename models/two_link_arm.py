@@ -42,6 +42,9 @@ NV = 2
 # Paper, Part 1: q(0) = q̇(0) = 0 [rad, rad/s].
 QPOS0 = (0.0, 0.0)
 QVEL0 = (0.0, 0.0)
+# Paper, Part 1: q_d = (sin t, sin 2t).
+REFERENCE = {"kind": "sinusoid", "amplitude": [1.0, 1.0], "omega": [1.0, 2.0], "phase": [0.0, 0.0],
+             "offset": [0.0, 0.0]}
 # Half-ranges of the cross-check's random states: q [rad], q̇ [rad/s], q̈ [rad/s²].
 SAMPLE_SCALE = (math.pi, 5.0, 20.0)
 # Amplitude of the open-loop test inputs (accuracy study, power balance) [N m].

@@ -1,0 +1,58 @@
+"""What every control law provides, and the validation its parameters share.
+
+A law is pure: given time, the measured output (y, ẏ), the reference (y_d, ẏ_d, ÿ_d), the
+controller's nominal plant terms (f, B⁻¹ with ÿ = f + B u) and its own state z, it returns
+the input u, the state derivative ż and its internal signals. The state (ξ, θ̂, ...) is
+explicit: the continuous-time backends integrate ż with the plant, the engine backend
+advances z by forward Euler over each control period (``z + h ż``), and a batch of runs is a
+leading axis. One compiled kernel per law serves all three paths (``controllers.kernels``).
+
+Each law module defines:
+
+- ``Params``: frozen, validated at construction (``InvalidParameter`` naming the field,
+  the value and the allowed range); ``as_array(ny)`` packs it for the kernel;
+- ``state_size(ny)``, ``initial_state(ny)``, ``signals(ny)`` (name -> width of the internal
+  signals the kernel writes, in order), ``LAW_ID`` (its branch in the compiled dispatch);
+- ``kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sig) -> margin``: writes u,
+  ż and the signals; returns the distance to the law's own singular boundary (> 0 inside;
+  <= 0 means the gain denominator reached zero and the run must stop with ``boundary``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from harness.errors import InvalidParameter
+
+
+def check_range(name: str, value, low: float, high: float, *, low_open=True, high_open=True) -> None:
+    """Raises InvalidParameter unless every element of ``value`` lies in the interval."""
+    arr = np.atleast_1d(np.asarray(value, dtype=float))
+    lo_ok = arr > low if low_open else arr >= low
+    hi_ok = arr < high if high_open else arr <= high
+    if arr.size == 0 or not np.all(np.isfinite(arr)) or not np.all(lo_ok & hi_ok):
+        lb = "(" if low_open else "["
+        hb = ")" if high_open else "]"
+        shown = value if np.ndim(value) == 0 else list(np.asarray(value, dtype=float))
+        raise InvalidParameter(f"{name} must lie in {lb}{low:g}, {high:g}{hb}, got {shown!r}")
+
+
+def positive(name: str, value) -> None:
+    check_range(name, value, 0.0, math.inf)
+
+
+def per_output(value, ny: int, name: str) -> np.ndarray:
+    """Broadcasts a scalar or length-ny gain to shape (ny,)."""
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim == 0:
+        return np.full(ny, float(arr))
+    if arr.shape != (ny,):
+        raise InvalidParameter(f"{name} must be a scalar or have {ny} entries, got {arr.tolist()}")
+    return arr.copy()
+
+
+def field_names(params) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(params))

@@ -1,0 +1,72 @@
+"""Computed-torque PD baseline: exact feedback linearisation with the nominal model.
+
+    τ = ÿ_d − K_d ė − K_p e,    u = B⁻¹ (τ − f)
+
+so that with a perfect model ë + K_d ė + K_p e = 0 (fully actuated: u = M(τ − f) =
+M τ + C q̇ + G − passive; SISO car: u = (τ − f) / b). Defaults K_p = 100 [1/s²],
+K_d = 20 [1/s] (critically damped, ω = 10 rad/s). Never singular: the margin is 1.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numba import njit
+
+from controllers.band import BandParams
+from controllers.base import per_output, positive
+from controllers.performance import rho
+
+LAW_ID = 4
+NAME = "computed-torque"
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Params(BandParams):
+    kp: float | tuple = 100.0
+    """Proportional gain K_p [1/s²], > 0."""
+    kd: float | tuple = 20.0
+    """Derivative gain K_d [1/s], > 0."""
+
+    def __post_init__(self):
+        positive("kp", self.kp)
+        positive("kd", self.kd)
+        self._check_band()
+
+    def as_array(self, ny: int) -> np.ndarray:
+        return np.concatenate([per_output(self.kp, ny, "kp"), per_output(self.kd, ny, "kd"),
+                               np.array(self.band_array(), dtype=float)])
+
+
+def state_size(ny: int) -> int:
+    return 0
+
+
+def initial_state(ny: int) -> np.ndarray:
+    return np.zeros(0)
+
+
+def state_names(ny: int) -> dict[str, int]:
+    return {}
+
+
+def signals(ny: int) -> dict[str, int]:
+    return {"tau": ny, "band": 1}
+
+
+@njit(cache=True)
+def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+    ny = y.shape[0]
+    sg[ny], _ = rho(par[2 * ny], par[2 * ny + 1], par[2 * ny + 2], par[2 * ny + 3], t)
+    v = np.empty(ny)
+    for i in range(ny):
+        tau = yd2[i] - par[ny + i] * (ydot[i] - yd1[i]) - par[i] * (y[i] - yd[i])
+        sg[i] = tau
+        v[i] = tau - f[i]
+    for a in range(u.shape[0]):
+        acc = 0.0
+        for i in range(ny):
+            acc += binv[a, i] * v[i]
+        u[a] = acc
+    return 1.0

@@ -1,0 +1,66 @@
+"""What the three funnel laws share: the funnel ψ(t) parameters and the gain α(s) = 1/(1 − s).
+
+All three are model-free (they use only e = y − y_d and ė) and written for systems of
+relative degree 2, ÿ = f + B u with B positive definite (equations note, section 4). The
+funnel function is φ(t) = 1/ψ(t) with the exponential funnel of
+``controllers.performance.psi``. A gain denominator reaching 0 means the error reached the
+funnel boundary: the kernel returns that margin and the run stops with ``boundary``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numba import njit
+
+from controllers.band import BandParams
+from controllers.base import check_range, positive
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class FunnelParams(BandParams):
+    """Funnel ψ(t) = (ψ0 − ψ∞) e^(−a t) + ψ∞; defaults are the arm's (equations note, §3)."""
+
+    psi0: float = 3.0
+    """ψ(0) [output unit], > ψ∞; must exceed the initial error measure of the law."""
+    psi_inf: float = 0.05
+    """Asymptotic funnel width ψ∞ [output unit], > 0."""
+    decay: float = 2.0
+    """Funnel decay rate a [1/s], > 0."""
+
+    def __post_init__(self):
+        positive("psi0", self.psi0)
+        check_range("psi_inf", self.psi_inf, 0.0, self.psi0, high_open=False)
+        positive("decay", self.decay)
+        self._check_band()
+
+    def as_array(self, ny: int) -> np.ndarray:
+        return np.array([self.psi0, self.psi_inf, self.decay, *self.band_array()], dtype=float)
+
+
+def state_size(ny: int) -> int:
+    return 0
+
+
+def initial_state(ny: int) -> np.ndarray:
+    return np.zeros(0)
+
+
+def state_names(ny: int) -> dict[str, int]:
+    return {}
+
+
+@njit(cache=True)
+def alpha_gain(s):
+    """α(s) = 1/(1 − s) and the margin 1 − s (gain singular at s = 1)."""
+    m = 1.0 - s
+    return (1.0 / m if m > 0.0 else np.inf), m
+
+
+@njit(cache=True)
+def norm2(v):
+    acc = 0.0
+    for x in v:
+        acc += x * x
+    return acc

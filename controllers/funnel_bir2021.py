@@ -1,0 +1,55 @@
+"""Funnel control of Berger, Ilchmann & Ryan (MCSS 2021), relative degree 2.
+
+With one funnel function φ = 1/ψ(t) and α(s) = 1/(1 − s):
+
+    w1 = φ e,    w2 = φ ė + α(‖w1‖²) w1,    u = −α(‖w2‖²) w2.
+
+Feasible iff ‖w1(0)‖ < 1 and ‖w2(0)‖ < 1. One of the candidates for the paper's
+"Berger [47], controller (20)" (an assumption: the reference list is missing).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from numba import njit
+
+from controllers import funnel
+from controllers.funnel import FunnelParams, alpha_gain, norm2
+from controllers.performance import psi, rho
+
+LAW_ID = 2
+NAME = "funnel-bir2021"
+state_size, initial_state, state_names = funnel.state_size, funnel.initial_state, funnel.state_names
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Params(FunnelParams):
+    pass
+
+
+def signals(ny: int) -> dict[str, int]:
+    return {"w2": ny, "alpha1": 1, "alpha2": 1, "psi": 1, "band": 1}
+
+
+@njit(cache=True)
+def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+    ny = y.shape[0]
+    ps, _ = psi(par[0], par[1], par[2], t)
+    sg[ny + 3], _ = rho(par[3], par[4], par[5], par[6], t)
+    sg[ny + 2] = ps
+    phi = 1.0 / ps
+    w1 = phi * (y - yd)
+    a1, m1 = alpha_gain(norm2(w1))
+    if m1 <= 0.0:
+        return m1
+    w2 = phi * (ydot - yd1) + a1 * w1
+    a2, m2 = alpha_gain(norm2(w2))
+    if m2 <= 0.0:
+        return m2
+    for i in range(ny):
+        sg[i] = w2[i]
+    sg[ny], sg[ny + 1] = a1, a2
+    for a in range(u.shape[0]):
+        u[a] = -a2 * w2[a]
+    return min(m1, m2)

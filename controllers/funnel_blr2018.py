@@ -1,0 +1,58 @@
+"""Funnel control of Berger, Lê & Reis (Automatica 2018), relative degree 2.
+
+With funnel functions φ0 = φ1 = φ = 1/ψ(t) (one funnel for both; equations note, §4):
+
+    k0 = 1 / (1 − φ² ‖e‖²),    e1 = ė + k0 e,
+    k1 = 1 / (1 − φ² ‖e1‖²),   u  = −k1 e1.
+
+Feasible iff φ(0)‖e(0)‖ < 1 and φ(0)‖e1(0)‖ < 1. One of the candidates for the paper's
+"Berger [47], controller (5)" (the paper's reference list is missing: an assumption).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from numba import njit
+
+from controllers import funnel
+from controllers.funnel import FunnelParams, alpha_gain, norm2
+from controllers.performance import psi, rho
+
+LAW_ID = 1
+NAME = "funnel-blr2018"
+state_size, initial_state, state_names = funnel.state_size, funnel.initial_state, funnel.state_names
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Params(FunnelParams):
+    pass
+
+
+def signals(ny: int) -> dict[str, int]:
+    return {"e1": ny, "k0": 1, "k1": 1, "psi": 1, "band": 1}
+
+
+@njit(cache=True)
+def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+    ny = y.shape[0]
+    ps, _ = psi(par[0], par[1], par[2], t)
+    sg[ny + 3], _ = rho(par[3], par[4], par[5], par[6], t)
+    sg[ny + 2] = ps
+    phi = 1.0 / ps
+    e = y - yd
+    edot = ydot - yd1
+    k0, m0 = alpha_gain(phi * phi * norm2(e))
+    if m0 <= 0.0:
+        return m0
+    e1 = edot + k0 * e
+    k1, m1 = alpha_gain(phi * phi * norm2(e1))
+    if m1 <= 0.0:
+        return m1
+    for i in range(ny):
+        sg[i] = e1[i]
+    sg[ny], sg[ny + 1] = k0, k1
+    for a in range(u.shape[0]):
+        u[a] = -k1 * e1[a]
+    return min(m0, m1)

@@ -1,0 +1,68 @@
+"""Funnel control of Hackl, Hopfe, Ilchmann, Mueller & Trenn (SIAM J. Control Optim. 2013).
+
+PD-like funnel controller for relative degree 2, with φ0 = 1/ψ(t) on the error and
+φ1 = 1/(s ψ(t)) on its derivative (s = ``psi1_scale``; the equations note uses s = 1):
+
+    k0 = 1 / (1 − φ0 ‖e‖),    k1 = 1 / (1 − φ1 ‖ė‖),    u = −k0² e − k1 ė.
+
+Feasible iff φ0(0)‖e(0)‖ < 1 and φ1(0)‖ė(0)‖ < 1. The derivative funnel must leave room
+for the error dynamics: with s = 1 on the arm's funnel (ψ∞ = 0.05) the law reaches its
+boundary within a second (measured; see the arm scenario).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from numba import njit
+
+from controllers import funnel
+from controllers.funnel import FunnelParams, alpha_gain, norm2
+from controllers.performance import psi, rho
+
+LAW_ID = 3
+NAME = "funnel-hackl2013"
+state_size, initial_state, state_names = funnel.state_size, funnel.initial_state, funnel.state_names
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Params(FunnelParams):
+    psi1_scale: float = 1.0
+    """Width of the derivative funnel relative to ψ(t) [1/s], > 0."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        from controllers.base import positive
+
+        positive("psi1_scale", self.psi1_scale)
+
+    def as_array(self, ny: int):
+        import numpy as np
+
+        return np.append(super().as_array(ny), self.psi1_scale)
+
+
+def signals(ny: int) -> dict[str, int]:
+    return {"k0": 1, "k1": 1, "psi": 1, "band": 1}
+
+
+@njit(cache=True)
+def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+    ny = y.shape[0]
+    ps, _ = psi(par[0], par[1], par[2], t)
+    sg[3], _ = rho(par[3], par[4], par[5], par[6], t)
+    sg[2] = ps
+    phi = 1.0 / ps
+    e = y - yd
+    edot = ydot - yd1
+    k0, m0 = alpha_gain(phi * math.sqrt(norm2(e)))
+    if m0 <= 0.0:
+        return m0
+    k1, m1 = alpha_gain(phi / par[7] * math.sqrt(norm2(edot)))
+    if m1 <= 0.0:
+        return m1
+    sg[0], sg[1] = k0, k1
+    for a in range(u.shape[0]):
+        u[a] = -k0 * k0 * e[a] - k1 * edot[a]
+    return min(m0, m1)

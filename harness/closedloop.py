@@ -1,0 +1,153 @@
+"""Compiled pieces of one closed-loop evaluation, shared by every backend.
+
+The engine loop (``harness/engine_backend.py``) and the ODE right-hand sides
+(``harness/ode_backend.py``) call the same functions, so the three backends differ only in
+how the plant is advanced:
+
+- ``plant_output``: the controller's nominal output map (y, ẏ, f, B⁻¹) by model id;
+- ``reference_eval``: y_d and its two derivatives (sinusoid per output);
+- ``forces_eval``: generalized-force disturbance D(t) (bias + steps + tones);
+- ``controller_eval``: measurement (with sensor noise) → output map → reference → law →
+  actuator limit, returning the law's boundary margin;
+- ``metrics_update``: the run metrics, accumulated on any time grid.
+
+Array conventions: tones are rows ``[channel, amplitude, omega, phase]`` (value
+``amplitude · sin(omega t + phase)`` added to ``out[channel]``); steps are rows
+``[channel, t0, amplitude]``; the reference is rows ``[amplitude, omega, phase, offset]``
+per output.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from controllers.kernels import law_step
+from models import mass_on_car, two_link_arm
+
+MODEL_IDS = {"two_link_arm": 0, "mass_on_car": 1}
+NY = {"two_link_arm": 2, "mass_on_car": 1}
+
+# Metric accumulator layout: per-output rows and global scalars (see metrics_update).
+M_MAX_E, M_FINAL_E, M_VIOL_N, M_MIN_MARGIN, M_LAST_OUT, M_ENTERED, M_OVERSHOOT, M_VIOL_T = range(8)
+N_PER_OUTPUT = 8
+G_PEAK_U, G_ENERGY, G_TV, G_FIRST_VIOL, G_HAVE_PREV, G_N = range(6)
+N_GLOBAL = 6
+
+
+@njit(cache=True)
+def plant_output(model_id, par, q, qvel, y, ydot, f, binv):
+    if model_id == 0:
+        two_link_arm.output_kernel(par, q, qvel, y, ydot, f, binv)
+    else:
+        mass_on_car.output_kernel(par, q, qvel, y, ydot, f, binv)
+
+
+@njit(cache=True)
+def plant_dynamics(model_id, par, q, qvel, M, c, g, p):
+    if model_id == 0:
+        two_link_arm.dynamics_kernel(par, q, qvel, M, c, g, p)
+    else:
+        mass_on_car.dynamics_kernel(par, q, qvel, M, c, g, p)
+
+
+@njit(cache=True)
+def reference_eval(ref, t, yd, yd1, yd2):
+    for i in range(ref.shape[0]):
+        a, w, ph, off = ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3]
+        s = math.sin(w * t + ph)
+        c = math.cos(w * t + ph)
+        yd[i] = a * s + off
+        yd1[i] = a * w * c
+        yd2[i] = -a * w * w * s
+
+
+@njit(cache=True)
+def tones_eval(tones, t, out):
+    for k in range(tones.shape[0]):
+        out[int(tones[k, 0])] += tones[k, 1] * math.sin(tones[k, 2] * t + tones[k, 3])
+
+
+@njit(cache=True)
+def forces_eval(bias, steps, tones, t, out):
+    """D(t) into out (nv,)."""
+    for j in range(out.shape[0]):
+        out[j] = bias[j]
+    for k in range(steps.shape[0]):
+        if t >= steps[k, 1]:
+            out[int(steps[k, 0])] += steps[k, 2]
+    tones_eval(tones, t, out)
+
+
+@njit(cache=True)
+def controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel, z,
+                    meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg):
+    """One controller evaluation at time t from the true state (q, q̇).
+
+    Writes the measured state ``meas`` (2 nv: q then q̇, with sensor noise), the output and
+    reference, u (clipped to ±u_max), ż and the law's signals; returns the law's margin.
+    """
+    nv = q.shape[0]
+    for j in range(nv):
+        meas[j] = q[j]
+        meas[nv + j] = qvel[j]
+    tones_eval(noise, t, meas)
+    plant_output(model_id, mpar, meas[:nv], meas[nv:], y, ydot, f, binv)
+    reference_eval(ref, t, yd, yd1, yd2)
+    margin = law_step(law_id, lpar, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    for a in range(u.shape[0]):
+        if u[a] > u_max[a]:
+            u[a] = u_max[a]
+        elif u[a] < -u_max[a]:
+            u[a] = -u_max[a]
+    return margin
+
+
+@njit(cache=True)
+def metrics_update(per, glob, t, weight, e, band, rho_T, u, u_prev, t_final):
+    """Accumulates the run metrics at one sample of weight ``weight`` [s].
+
+    per (ny, N_PER_OUTPUT): max |e|, max |e| over t ≥ t_final, violation count, min margin
+    band − |e|, last time outside the ρ_T band, entered-ρ_T flag, overshoot (max |e| after
+    first entering the ρ_T band), time in violation. glob (N_GLOBAL): peak |u|, ∫‖u‖² dt,
+    total variation of u, first violation time (inf if none), has-previous-u flag, samples.
+    """
+    for i in range(e.shape[0]):
+        ae = abs(e[i])
+        per[i, M_MAX_E] = max(per[i, M_MAX_E], ae)
+        if t >= t_final:
+            per[i, M_FINAL_E] = max(per[i, M_FINAL_E], ae)
+        margin = band - ae
+        per[i, M_MIN_MARGIN] = min(per[i, M_MIN_MARGIN], margin)
+        if margin <= 0.0:
+            per[i, M_VIOL_N] += 1.0
+            per[i, M_VIOL_T] += weight
+            if t < glob[G_FIRST_VIOL]:
+                glob[G_FIRST_VIOL] = t
+        if ae >= rho_T:
+            per[i, M_LAST_OUT] = t
+        elif per[i, M_ENTERED] == 0.0:
+            per[i, M_ENTERED] = 1.0
+        if per[i, M_ENTERED] == 1.0:
+            per[i, M_OVERSHOOT] = max(per[i, M_OVERSHOOT], ae)
+    n2 = 0.0
+    for a in range(u.shape[0]):
+        glob[G_PEAK_U] = max(glob[G_PEAK_U], abs(u[a]))
+        n2 += u[a] * u[a]
+        if glob[G_HAVE_PREV] == 1.0:
+            glob[G_TV] += abs(u[a] - u_prev[a])
+        u_prev[a] = u[a]
+    glob[G_HAVE_PREV] = 1.0
+    glob[G_ENERGY] += n2 * weight
+    glob[G_N] += 1.0
+
+
+def new_metrics(ny: int):
+    per = np.zeros((ny, N_PER_OUTPUT))
+    per[:, M_MIN_MARGIN] = np.inf
+    per[:, M_LAST_OUT] = -1.0
+    glob = np.zeros(N_GLOBAL)
+    glob[G_FIRST_VIOL] = np.inf
+    return per, glob

@@ -1,0 +1,153 @@
+"""The ``engine`` backend: MuJoCo ``mj_step`` with a sampled controller, in compiled code.
+
+Every ``control_period`` (a whole multiple of the timestep) the controller is evaluated on
+the engine's state, its output is held in ``ctrl`` until the next control step, and its
+states are advanced by forward Euler over the period (z ← z + h ż). The disturbance D(t)
+is written to ``qfrc_applied`` at every physics step (held over the step, like ``ctrl``).
+
+The loop runs in numba and calls ``mj_step`` through ``harness.capi``; per step it checks,
+at the cost of a few compares, that the state and input are finite, |u| is below the
+divergence guard, the engine's time advanced and no MuJoCo warning was raised (MuJoCo would
+otherwise reset the state silently). The Python driver runs blocks of steps, hands each
+block's log rows to the logger and keeps everything computed before a stop.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from harness import capi
+from harness import closedloop as cl
+
+OK, BOUNDARY, NONFINITE, GUARD, WARNING, TIME_STUCK = range(6)
+STATUS_TEXT = {BOUNDARY: "boundary", NONFINITE: "non-finite state or input", GUARD: "|u| beyond the divergence guard",
+               WARNING: "MuJoCo warning (the engine reset its state)", TIME_STUCK: "simulation time did not advance"}
+
+
+@njit(cache=True)
+def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
+              model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
+              h, K, n_steps, step0, log_every, t_final, rho_T, z, u, u_prev, per, glob, logbuf, cols, out):
+    """Advances up to n_steps physics steps. out[0] status, out[1] steps done, out[2] rows.
+
+    cols: int array of column starts [q, qvel, yd, yd1, yd2, y, ydot, e, edot, rho, margin,
+    u, dist, z, sig, law_margin, residual] (see harness.layout).
+    """
+    nv = d_qpos.shape[0]
+    ny = ref.shape[0]
+    nz = z.shape[0]
+    nsig = cols[15] - cols[14]
+    warn0 = 0
+    for j in range(d_warn.shape[0]):
+        warn0 += d_warn[j]
+    meas = np.empty(2 * nv)
+    y = np.empty(ny)
+    ydot = np.empty(ny)
+    yd = np.empty(ny)
+    yd1 = np.empty(ny)
+    yd2 = np.empty(ny)
+    f = np.empty(ny)
+    binv = np.empty((u.shape[0], ny))
+    zdot = np.empty(nz)
+    sg = np.empty(nsig)
+    dist = np.empty(nv)
+    M = np.empty((nv, nv))
+    c = np.empty(nv)
+    g = np.empty(nv)
+    p = np.empty(nv)
+    e = np.empty(ny)
+    rows = 0
+    status = OK
+    k = 0
+    while k < n_steps:
+        step = step0 + k
+        t = step * h
+        cl.forces_eval(bias, steps, tones, t, dist)
+        for j in range(nv):
+            d_applied[j] = dist[j]
+        if step % K == 0:
+            tick = step // K
+            margin = cl.controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, d_qpos, d_qvel, z,
+                                        meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg)
+            band = sg[nsig - 1]
+            if margin <= 0.0:
+                status = BOUNDARY
+                break
+            finite = True
+            for a in range(u.shape[0]):
+                if not np.isfinite(u[a]):
+                    finite = False
+                elif abs(u[a]) > u_guard:
+                    status = GUARD
+            for j in range(nz):
+                if not np.isfinite(zdot[j]):
+                    finite = False
+            if not finite:
+                status = NONFINITE
+            if status != OK:
+                break
+            for i in range(ny):
+                e[i] = y[i] - yd[i]
+            cl.metrics_update(per, glob, t, K * h, e, band, rho_T, u, u_prev, t_final)
+            for a in range(u.shape[0]):
+                d_ctrl[a] = u[a]
+            if tick % log_every == 0 and rows < logbuf.shape[0]:
+                # Residual of the true analytic model against the engine at this state.
+                capi.call2(mj_forward, mp, dp)
+                cl.plant_dynamics(model_id, tpar, d_qpos, d_qvel, M, c, g, p)
+                row = logbuf[rows]
+                row[0] = t
+                for j in range(nv):
+                    row[cols[0] + j] = d_qpos[j]
+                    row[cols[1] + j] = d_qvel[j]
+                    row[cols[12] + j] = dist[j]
+                    acc = c[j] + g[j] - p[j] - d_actuator[j] - dist[j]
+                    for l in range(nv):
+                        acc += M[j, l] * d_qacc[l]
+                    row[cols[16] + j] = acc
+                for i in range(ny):
+                    row[cols[2] + i] = yd[i]
+                    row[cols[3] + i] = yd1[i]
+                    row[cols[4] + i] = yd2[i]
+                    row[cols[5] + i] = y[i]
+                    row[cols[6] + i] = ydot[i]
+                    row[cols[7] + i] = y[i] - yd[i]
+                    row[cols[8] + i] = ydot[i] - yd1[i]
+                    row[cols[10] + i] = band - abs(y[i] - yd[i])
+                row[cols[9]] = band
+                for a in range(u.shape[0]):
+                    row[cols[11] + a] = u[a]
+                for j in range(nz):
+                    row[cols[13] + j] = z[j]
+                for j in range(nsig):
+                    row[cols[14] + j] = sg[j]
+                row[cols[15]] = margin
+                rows += 1
+            for j in range(nz):
+                z[j] += K * h * zdot[j]
+        t_before = d_time[0]
+        capi.call2(mj_step, mp, dp)
+        warn = 0
+        for j in range(d_warn.shape[0]):
+            warn += d_warn[j]
+        if warn != warn0:
+            status = WARNING
+            k += 1
+            break
+        if not d_time[0] > t_before:
+            status = TIME_STUCK
+            k += 1
+            break
+        bad = False
+        for j in range(nv):
+            if not (np.isfinite(d_qpos[j]) and np.isfinite(d_qvel[j])):
+                bad = True
+        if bad:
+            status = NONFINITE
+            k += 1
+            break
+        k += 1
+    out[0] = status
+    out[1] = k
+    out[2] = rows

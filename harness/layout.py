@@ -1,0 +1,69 @@
+"""Column layout of the per-sample records every backend produces (one row per log sample).
+
+The engine loop writes rows into a preallocated float64 buffer from compiled code; the ODE
+backends fill the same columns from their dense output; the logger maps groups of columns
+onto MCAP channels. One layout, so the three backends' results compare column by column.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class Layout:
+    nv: int
+    ny: int
+    nu: int
+    nz: int
+    signals: dict
+    """Law signal name -> width, in the kernel's order (``law.signals(ny)``)."""
+    states: dict
+    """Controller state name -> width (``law.state_names(ny)``)."""
+
+    @property
+    def nsig(self) -> int:
+        return sum(self.signals.values())
+
+    def columns(self) -> dict[str, slice]:
+        """Name -> slice of a row."""
+        widths = [("t", 1), ("q", self.nv), ("qvel", self.nv), ("yd", self.ny), ("yd_dot", self.ny),
+                  ("yd_ddot", self.ny), ("y", self.ny), ("y_dot", self.ny), ("e", self.ny),
+                  ("e_dot", self.ny), ("rho", 1), ("margin", self.ny), ("u", self.nu),
+                  ("disturbance", self.nv), ("z", self.nz), ("sig", self.nsig), ("law_margin", 1),
+                  ("residual", self.nv)]
+        out, k = {}, 0
+        for name, w in widths:
+            out[name] = slice(k, k + w)
+            k += w
+        return out
+
+    @property
+    def width(self) -> int:
+        return list(self.columns().values())[-1].stop
+
+    # MCAP channels: topic -> {field: (column name, sub-slice or None)}
+    def channels(self) -> dict[str, dict[str, tuple]]:
+        cols = self.columns()
+        internals = {}
+        k = 0
+        z = cols["z"]
+        for name, w in self.states.items():
+            internals[name] = ("z", slice(k, k + w))
+            k += w
+        k = 0
+        for name, w in self.signals.items():
+            if name == "band":
+                k += w
+                continue
+            internals[name] = ("sig", slice(k, k + w))
+            k += w
+        del z
+        return {
+            "/state": {"q": ("q", None), "qvel": ("qvel", None)},
+            "/reference": {"yd": ("yd", None), "yd_dot": ("yd_dot", None), "yd_ddot": ("yd_ddot", None)},
+            "/tracking": {"y": ("y", None), "e": ("e", None), "e_dot": ("e_dot", None), "rho": ("rho", None),
+                          "margin": ("margin", None)},
+            "/control": {"u": ("u", None), "disturbance": ("disturbance", None)},
+            "/internals": internals,
+        }

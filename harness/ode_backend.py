@@ -1,0 +1,81 @@
+"""The continuous-time backends: a stiff scipy solver integrates plant + controller states.
+
+- ``engine-ode``: the plant's forward dynamics come from MuJoCo (``mj_forward`` → ``qacc``)
+  at every right-hand side evaluation;
+- ``analytic``: the same solver with the analytic model of the (true, possibly mismatched)
+  plant.
+
+engine-ode against analytic isolates the engine's dynamics; engine against engine-ode
+isolates sampling and integration. The state is X = [q, q̇, z]; the controller is evaluated
+continuously (no sample-and-hold). The right-hand side is compiled (numba, MuJoCo through
+``harness.capi``). The law's boundary margin and the divergence guard are solver events, so
+a run stops exactly where the gain denominator reaches zero or |u| passes the guard.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from harness import capi
+from harness import closedloop as cl
+
+ANALYTIC, ENGINE = 0, 1
+
+
+@njit(cache=True)
+def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied,
+        model_id, mpar, tpar, act, law_id, lpar, ref, noise, u_max, bias, steps, tones, u, sg):
+    """dX for X = [q, q̇, z]; returns the law's margin. u and sg receive the input and signals."""
+    nv = act.shape[0]
+    ny = ref.shape[0]
+    q = X[:nv]
+    qvel = X[nv:2 * nv]
+    z = X[2 * nv:]
+    meas = np.empty(2 * nv)
+    y = np.empty(ny)
+    ydot = np.empty(ny)
+    yd = np.empty(ny)
+    yd1 = np.empty(ny)
+    yd2 = np.empty(ny)
+    f = np.empty(ny)
+    binv = np.empty((u.shape[0], ny))
+    zdot = np.empty(z.shape[0])
+    margin = cl.controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel, z,
+                                meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg)
+    if margin <= 0.0:
+        for j in range(dX.shape[0]):
+            dX[j] = 0.0
+        return margin
+    dist = np.empty(nv)
+    cl.forces_eval(bias, steps, tones, t, dist)
+    for j in range(nv):
+        dX[j] = qvel[j]
+    if kind == ENGINE:
+        for j in range(nv):
+            d_qpos[j] = q[j]
+            d_qvel[j] = qvel[j]
+            d_applied[j] = dist[j]
+        for a in range(u.shape[0]):
+            d_ctrl[a] = u[a]
+        capi.call2(mj_forward, mp, dp)
+        for j in range(nv):
+            dX[nv + j] = d_qacc[j]
+    else:
+        M = np.empty((nv, nv))
+        c = np.empty(nv)
+        g = np.empty(nv)
+        p = np.empty(nv)
+        cl.plant_dynamics(model_id, tpar, q, qvel, M, c, g, p)
+        rhs_f = np.empty(nv)
+        for j in range(nv):
+            acc = dist[j] - c[j] - g[j] + p[j]
+            for a in range(u.shape[0]):
+                acc += act[j, a] * u[a]
+            rhs_f[j] = acc
+        qacc = np.linalg.solve(M, rhs_f)
+        for j in range(nv):
+            dX[nv + j] = qacc[j]
+    for j in range(z.shape[0]):
+        dX[2 * nv + j] = zdot[j]
+    return margin

@@ -1,0 +1,353 @@
+"""Scenarios: TOML files resolved against the one set of defaults, validated, compiled.
+
+A scenario names the model (and its variant), the reference, the controller law with its
+parameters (the paper's symbols), disturbances and model mismatch, the simulation settings
+and logging. Every default lives here or in the dataclass it configures (law parameters in
+``controllers/<law>.py``, model defaults in ``models/<name>.py``); ``resolve`` fills them in
+and ``harness run --show-config`` prints the result. Unknown keys are errors that name the
+key and suggest the nearest valid one. Registered scenarios are the files in
+``harness/scenarios/`` (``harness list``).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import math
+import tomllib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import controllers
+import models
+from harness import disturbances
+from harness.errors import InputError, InvalidParameter
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+
+SIMULATION_DEFAULTS = {
+    "duration": 10.0,        # s; the paper's figures' horizon (equations note, §1)
+    "timestep": 1e-3,        # s; engine physics step
+    "control_period": None,  # s; None = timestep. A whole multiple of the timestep.
+    "integrator": "Euler",   # MuJoCo's default integrator
+    "method": "Radau",       # stiff scipy solver for the engine-ode and analytic backends
+    "rtol": 1e-6,
+    "atol": 1e-8,
+    "u_guard": 1e9,          # divergence guard |u|; far above the paper law's ~1e5–1e6 start spike
+    "seed": 0,
+}
+LOGGING_DEFAULTS = {"rate_hz": 1000.0, "enabled": True}
+DISTURBANCE_KEYS = {"kind": "none", "amplitude": 0.0, "omega": 1.0, "phase": 0.0, "bias": 0.0,
+                    "t_step": 0.0, "bandwidth": 20.0, "tones": 32, "seed": 0}
+DISTURBANCE_TABLE_DEFAULTS = {**DISTURBANCE_KEYS, "u_max": math.inf}
+SENSOR_NOISE_DEFAULTS = {"q_std": 0.0, "qvel_std": 0.0, "bandwidth": 50.0, "tones": 32, "seed": 0}
+REFERENCE_KEYS = ("kind", "amplitude", "omega", "phase", "offset")
+TOP_TABLES = ("meta", "model", "initial", "reference", "controller", "disturbance", "simulation", "logging")
+
+
+def _unknown(key: str, valid, where: str):
+    near = difflib.get_close_matches(key, list(valid), n=1)
+    hint = f"; did you mean {near[0]!r}?" if near else ""
+    return InputError(f"unknown key {where}{key!r}{hint} (valid: {', '.join(sorted(valid))})")
+
+
+def _check_keys(table: dict, valid, where: str):
+    if not isinstance(table, dict):
+        raise InputError(f"[{where.rstrip('.')}] must be a table, got {type(table).__name__}")
+    for key in table:
+        if key not in valid:
+            raise _unknown(key, valid, where)
+
+
+def _number(value, key: str, *, positive=False, allow_inf=False, allow_none=False):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(f"{key} must be a number, got {value!r}")
+    value = float(value)
+    if math.isnan(value) or (math.isinf(value) and not allow_inf):
+        raise InputError(f"{key} must be finite, got {value!r}")
+    if positive and not value > 0:
+        raise InputError(f"{key} must be > 0, got {value!r}")
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A resolved, validated scenario and the arrays its backends need."""
+
+    name: str
+    config: dict
+    """The fully resolved scenario (every key, defaults filled in): logged and printed."""
+    model: str
+    variant: dict
+    mismatch: dict
+    law: Any
+    law_params: Any
+    reference: np.ndarray
+    forces: disturbances.CompiledForces
+    noise: np.ndarray
+    u_max: np.ndarray
+    qpos0: np.ndarray
+    qvel0: np.ndarray
+    duration: float
+    timestep: float
+    control_period: float
+    integrator: str
+    method: str
+    rtol: float
+    atol: float
+    u_guard: float
+    seed: int
+    log_rate_hz: float
+    log_enabled: bool
+
+    @property
+    def ny(self) -> int:
+        return self.reference.shape[0]
+
+    @property
+    def steps_per_control(self) -> int:
+        return int(round(self.control_period / self.timestep))
+
+
+def registered() -> dict[str, Path]:
+    """Registered scenario name -> file."""
+    return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.toml"))}
+
+
+def load_file(path: Path) -> dict:
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"scenario file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"scenario {path} is not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise InputError(f"cannot read scenario {path}: {exc.strerror}") from None
+
+
+def load(name_or_path: str, overrides: list[str] | None = None, duration: float | None = None) -> Scenario:
+    """Loads a registered scenario by name or a TOML file, applies ``--set`` overrides."""
+    reg = registered()
+    if name_or_path in reg:
+        raw, name = load_file(reg[name_or_path]), name_or_path
+    elif name_or_path.endswith(".toml") or Path(name_or_path).exists():
+        path = Path(name_or_path)
+        raw, name = load_file(path), path.stem
+    else:
+        near = difflib.get_close_matches(name_or_path, list(reg), n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise InputError(f"unknown scenario {name_or_path!r}{hint} (see 'harness list')")
+    for item in overrides or []:
+        apply_override(raw, item)
+    if duration is not None:
+        raw.setdefault("simulation", {})["duration"] = duration
+    return resolve(raw, name)
+
+
+def apply_override(raw: dict, item: str) -> None:
+    """Applies ``dotted.key=value`` (value parsed as TOML, else taken as a string)."""
+    if "=" not in item:
+        raise InputError(f"--set expects dotted.key=value, got {item!r}")
+    key, text = item.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise InputError(f"--set key must be dotted names, got {key!r}")
+    try:
+        value = tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = text
+    table = raw
+    for p in parts[:-1]:
+        table = table.setdefault(p, {})
+        if not isinstance(table, dict):
+            raise InputError(f"--set {key}: {p!r} is not a table")
+    table[parts[-1]] = value
+
+
+def resolve(raw: dict, name: str) -> Scenario:
+    """Fills defaults, validates every key and value, compiles the arrays."""
+    raw = copy.deepcopy(raw)
+    _check_keys(raw, TOP_TABLES, "")
+    meta = raw.get("meta", {})
+    _check_keys(meta, ("description", "paper", "choices"), "meta.")
+
+    # [model]
+    model_t = raw.get("model", {})
+    if "name" not in model_t:
+        raise InputError("[model] needs name = 'two_link_arm' or 'mass_on_car'")
+    mod = models.get(model_t["name"])
+    _check_keys(model_t, ("name", *mod.VARIANT_KEYS), "model.")
+    variant = {k: v for k, v in model_t.items() if k != "name"}
+    nv = mod.NV
+    nu = len(mod.ACTUATED)
+
+    # [initial]
+    init = {"qpos": list(mod.QPOS0), "qvel": list(mod.QVEL0), **raw.get("initial", {})}
+    _check_keys(init, ("qpos", "qvel"), "initial.")
+    qpos0 = _vector(init["qpos"], nv, "initial.qpos")
+    qvel0 = _vector(init["qvel"], nv, "initial.qvel")
+
+    # [reference]
+    ref_t = {**mod.REFERENCE, **raw.get("reference", {})}
+    _check_keys(ref_t, REFERENCE_KEYS, "reference.")
+    if ref_t["kind"] != "sinusoid":
+        raise InputError(f"reference.kind must be 'sinusoid', got {ref_t['kind']!r}")
+    ny = len(np.atleast_1d(mod.REFERENCE["amplitude"]))
+    reference = np.stack([_vector(ref_t[k], ny, f"reference.{k}") for k in ("amplitude", "omega", "phase", "offset")], axis=1)
+
+    # [controller]
+    ctl = dict(raw.get("controller", {}))
+    law_name = ctl.pop("law", None)
+    if law_name is None:
+        raise InputError(f"[controller] needs law = one of {', '.join(controllers.LAWS)}")
+    law = controllers.get(law_name)
+    fields = {f.name: f for f in dataclasses.fields(law.Params)}
+    _check_keys(ctl, fields, "controller.")
+    kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in ctl.items()}
+    try:
+        law_params = law.Params(**kwargs)
+    except TypeError as exc:
+        raise InvalidParameter(f"controller parameters: {exc}") from None
+    law_params.as_array(ny)  # shape checks of per-output gains
+    ctl_resolved = {"law": law_name, **{k: _plain(getattr(law_params, k)) for k in fields}}
+
+    # [disturbance]
+    dist = dict(raw.get("disturbance", {}))
+    mismatch = dict(dist.pop("mismatch", {}))
+    sensor = dict(dist.pop("sensor_noise", {}))
+    extra = dist.pop("extra", [])
+    _check_keys(dist, DISTURBANCE_TABLE_DEFAULTS, "disturbance.")
+    dist = {**DISTURBANCE_TABLE_DEFAULTS, **dist}
+    u_max_raw = dist.pop("u_max")
+    if not isinstance(extra, list):
+        raise InputError("disturbance.extra must be an array of tables ([[disturbance.extra]])")
+    for i, comp in enumerate(extra):
+        _check_keys(comp, DISTURBANCE_KEYS, f"disturbance.extra[{i}].")
+    components = [dist] + [{**DISTURBANCE_KEYS, **c} for c in extra]
+    forces = disturbances.compile_forces(components, nv)
+    _check_keys(mismatch, mod.VARIANT_KEYS, "disturbance.mismatch.")
+    _check_keys(sensor, SENSOR_NOISE_DEFAULTS, "disturbance.sensor_noise.")
+    sensor = {**SENSOR_NOISE_DEFAULTS, **sensor}
+    noise = disturbances.compile_sensor_noise(sensor["q_std"], sensor["qvel_std"], float(sensor["bandwidth"]),
+                                              int(sensor["tones"]), int(sensor["seed"]), nv)
+    u_max = np.broadcast_to(np.asarray(u_max_raw, dtype=float), (nu,)).copy()
+    if np.any(np.isnan(u_max)) or np.any(u_max <= 0):
+        raise InvalidParameter(f"disturbance.u_max must be > 0 (inf: no limit), got {u_max_raw!r}")
+
+    # [simulation]
+    sim_t = raw.get("simulation", {})
+    _check_keys(sim_t, SIMULATION_DEFAULTS, "simulation.")
+    sim = {**SIMULATION_DEFAULTS, **sim_t}
+    duration = _number(sim["duration"], "simulation.duration", positive=True)
+    timestep = _number(sim["timestep"], "simulation.timestep", positive=True)
+    period = _number(sim["control_period"], "simulation.control_period", positive=True, allow_none=True)
+    period = timestep if period is None else period
+    ratio = period / timestep
+    if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+        raise InvalidParameter(f"simulation.control_period ({period:g} s) must be a whole multiple of "
+                               f"simulation.timestep ({timestep:g} s)")
+    from harness.plant import INTEGRATORS
+
+    if sim["integrator"] not in INTEGRATORS:
+        raise _unknown(sim["integrator"], INTEGRATORS, "simulation.integrator value ")
+    if sim["method"] not in ("Radau", "BDF", "LSODA", "RK45", "DOP853"):
+        raise InvalidParameter(f"simulation.method must be Radau, BDF, LSODA, RK45 or DOP853, got {sim['method']!r}")
+    rtol = _number(sim["rtol"], "simulation.rtol", positive=True)
+    atol = _number(sim["atol"], "simulation.atol", positive=True)
+    u_guard = _number(sim["u_guard"], "simulation.u_guard", positive=True)
+    if isinstance(sim["seed"], bool) or not isinstance(sim["seed"], int):
+        raise InputError(f"simulation.seed must be an integer, got {sim['seed']!r}")
+
+    # [logging]
+    log_t = raw.get("logging", {})
+    _check_keys(log_t, LOGGING_DEFAULTS, "logging.")
+    log = {**LOGGING_DEFAULTS, **log_t}
+    rate = _number(log["rate_hz"], "logging.rate_hz", positive=True)
+    if not isinstance(log["enabled"], bool):
+        raise InputError(f"logging.enabled must be true or false, got {log['enabled']!r}")
+
+    config = {
+        "meta": meta,
+        "model": {"name": mod.NAME, **variant},
+        "initial": {"qpos": qpos0.tolist(), "qvel": qvel0.tolist()},
+        "reference": {"kind": "sinusoid", **{k: reference[:, j].tolist() for j, k in
+                                             enumerate(("amplitude", "omega", "phase", "offset"))}},
+        "controller": ctl_resolved,
+        "disturbance": {**{k: _plain(v) for k, v in dist.items()}, "u_max": _plain(u_max_raw),
+                        "extra": extra, "mismatch": mismatch, "sensor_noise": sensor},
+        "simulation": {**sim, "control_period": period},
+        "logging": log,
+    }
+    return Scenario(name=name, config=config, model=mod.NAME, variant=variant, mismatch=mismatch,
+                    law=law, law_params=law_params, reference=reference, forces=forces, noise=noise,
+                    u_max=u_max, qpos0=qpos0, qvel0=qvel0, duration=duration, timestep=timestep,
+                    control_period=period, integrator=sim["integrator"], method=sim["method"],
+                    rtol=rtol, atol=atol, u_guard=u_guard, seed=sim["seed"], log_rate_hz=rate,
+                    log_enabled=log["enabled"])
+
+
+def _vector(value, n: int, key: str) -> np.ndarray:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        value = [value] * n
+    if not isinstance(value, (list, tuple)) or len(value) != n or any(
+            isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        raise InputError(f"{key} must be a list of {n} numbers, got {value!r}")
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise InputError(f"{key} must be finite, got {value!r}")
+    if np.any(np.abs(arr) > disturbances.MAX_MAGNITUDE):
+        raise InputError(f"{key} must be at most 1e10 in magnitude, got {value!r}")
+    return arr
+
+
+def _plain(v):
+    if isinstance(v, tuple):
+        return list(v)
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    return v
+
+
+def to_toml(config: dict) -> str:
+    """Prints a resolved scenario as TOML (tables, scalars, lists, arrays of tables)."""
+    lines: list[str] = []
+
+    def value(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        if v is None:
+            return '"none"'
+        if isinstance(v, float):
+            if math.isinf(v):
+                return "inf" if v > 0 else "-inf"
+            return repr(v)
+        if isinstance(v, (list, tuple)):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return str(v)
+
+    def table(prefix, t):
+        scalars = {k: v for k, v in t.items() if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict))}
+        if prefix:
+            lines.append(f"\n[{prefix}]")
+        for k, v in scalars.items():
+            lines.append(f"{k} = {value(v)}")
+        for k, v in t.items():
+            if isinstance(v, list) and v and isinstance(v[0], dict):
+                for item in v:
+                    lines.append(f"\n[[{prefix}.{k}]]")
+                    for kk, vv in item.items():
+                        lines.append(f"{kk} = {value(vv)}")
+        for k, v in t.items():
+            if isinstance(v, dict):
+                table(f"{prefix}.{k}" if prefix else k, v)
+
+    table("", config)
+    return "\n".join(lines).lstrip() + "\n"

@@ -1,0 +1,118 @@
+"""The closed-loop runner on its three backends."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from harness import runner, scenario
+
+REGISTERED = sorted(scenario.registered())
+
+
+def short(name, duration=0.3, **over):
+    sets = [f"{k}={v}" for k, v in over.items()]
+    return scenario.load(name, sets, duration)
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_analytic_and_engine_ode_agree(name):
+    """Same solver and step control on two plants that agree to rounding (see harness validate).
+
+    Each solve keeps its local error per step below rtol·|x| + atol; sharing the step
+    sequence, their difference stays within a few of those units; 100× covers the horizon.
+    """
+    sc = short(name)
+    a = runner.run(sc, "analytic")
+    e = runner.run(sc, "engine-ode")
+    assert a.status == e.status == "completed", (a.message, e.message)
+    xa = np.concatenate([a.final_state[k] for k in a.final_state])
+    xe = np.concatenate([e.final_state[k] for k in e.final_state])
+    tol = 100 * (sc.rtol * np.abs(xa) + sc.atol)
+    assert np.all(np.abs(xa - xe) <= tol), (xa, xe)
+    assert a.records.shape == e.records.shape
+    assert np.all(np.isfinite(a.records[:, :-a.layout.nv]))  # all but the engine-only residual
+
+
+@pytest.mark.parametrize("name", REGISTERED)
+def test_engine_runs_every_scenario(name):
+    sc = short(name, duration=0.05)
+    r = runner.run(sc, "engine")
+    assert r.status == "completed", r.message
+    assert np.all(np.isfinite(r.records))
+    # Residual of the true analytic model against the engine's own qacc at logged states.
+    assert np.abs(r.column("residual")).max() < 1e-8
+
+
+def test_nfctsm_keeps_the_constraint_on_arm_nfctsm():
+    r = runner.run(scenario.load("arm-nfctsm"), "analytic")
+    assert r.status == "completed"
+    assert r.metrics["constraint"]["violations"] == [0, 0]
+    assert min(r.metrics["constraint"]["min_margin"]) > 0
+    assert r.t_end == pytest.approx(10.0)
+
+
+@pytest.mark.parametrize("name", ["arm-funnel-blr2018", "arm-funnel-bir2021", "arm-funnel-hackl2013",
+                                  "car-funnel-blr2018", "car-funnel-bir2021"])
+def test_funnel_laws_keep_the_error_in_their_funnel(name):
+    r = runner.run(scenario.load(name, duration=3.0), "analytic")
+    assert r.status == "completed", r.message
+    assert np.all(r.column("law_margin") > 0)
+
+
+def test_same_seed_gives_identical_arrays():
+    sc = short("arm-nfctsm-disturbed", duration=0.02)
+    a = runner.run(sc, "engine")
+    b = runner.run(sc, "engine")
+    assert np.array_equal(a.records, b.records)
+    sc2 = short("arm-funnel-bir2021-disturbed", duration=0.2, **{"disturbance.sensor_noise.q_std": 1e-3})
+    c = runner.run(sc2, "analytic")
+    d = runner.run(sc2, "analytic")
+    assert np.array_equal(c.records, d.records, equal_nan=True)  # residual is engine-only (NaN)
+
+
+def test_diverging_engine_run_keeps_its_partial_results():
+    sc = scenario.load("arm-computed-torque", ["controller.kp=1e8", "controller.kd=1e5",
+                                               "simulation.timestep=1e-3"], 1.0)
+    r = runner.run(sc, "engine")
+    assert r.status == "diverged", r.message
+    assert 0 < r.t_end < 1.0
+    assert len(r.records) > 0 and np.all(np.isfinite(r.records[:, 1:5]))
+    assert any(e["name"] == "divergence" for e in r.events)
+
+
+def test_too_long_control_period_of_the_paper_law_stops():
+    sc = scenario.load("arm-nfctsm", ["simulation.timestep=1e-3"], 1.0)
+    r = runner.run(sc, "engine")
+    assert r.status in ("diverged", "boundary"), r.status
+    assert r.t_end < 0.1
+
+
+def test_control_period_holds_the_input():
+    sc = short("arm-computed-torque", duration=0.01, **{"simulation.timestep": 1e-4,
+                                                        "simulation.control_period": 1e-3,
+                                                        "logging.rate_hz": 1e4})
+    r = runner.run(sc, "engine")
+    assert r.status == "completed"
+    assert len(r.records) == 10  # one row per control step (1 ms), logging capped at the control rate
+
+
+def test_mismatch_changes_the_simulated_plant_only():
+    sc = scenario.load("arm-computed-torque-disturbed", duration=0.2)
+    nominal, true = runner.plants(sc)
+    assert true.params.m2 == pytest.approx(1.2) and nominal.params.m2 == 1.0
+
+
+def test_initial_error_outside_rho_is_rejected():
+    from harness.errors import InvalidParameter
+
+    sc = scenario.load("arm-nfctsm", ["initial.qpos=[1.5, 0.0]"], 0.1)
+    with pytest.raises(InvalidParameter, match="rho"):
+        runner.run(sc, "engine")
+
+
+def test_logging_does_not_change_the_trajectory():
+    sc = short("arm-nfctsm", duration=0.01)
+    a = runner.run(sc, "engine")
+    b = runner.run(dataclasses.replace(sc, log_rate_hz=10.0), "engine")
+    assert np.array_equal(a.final_state["q"], b.final_state["q"])
