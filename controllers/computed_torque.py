@@ -55,7 +55,7 @@ def signals(ny: int) -> dict[str, int]:
     return {"tau": ny, "band": 1}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
     ny = y.shape[0]
     sg[ny], _ = rho(par[2 * ny], par[2 * ny + 1], par[2 * ny + 2], par[2 * ny + 3], t)

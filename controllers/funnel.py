@@ -51,14 +51,14 @@ def state_names(ny: int) -> dict[str, int]:
     return {}
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def alpha_gain(s):
     """α(s) = 1/(1 − s) and the margin 1 − s (gain singular at s = 1)."""
     m = 1.0 - s
     return (1.0 / m if m > 0.0 else np.inf), m
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def norm2(v):
     acc = 0.0
     for x in v:

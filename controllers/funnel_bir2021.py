@@ -32,7 +32,7 @@ def signals(ny: int) -> dict[str, int]:
     return {"w2": ny, "alpha1": 1, "alpha2": 1, "psi": 1, "band": 1}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
     ny = y.shape[0]
     ps, _ = psi(par[0], par[1], par[2], t)

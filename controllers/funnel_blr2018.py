@@ -34,7 +34,7 @@ def signals(ny: int) -> dict[str, int]:
     return {"e1": ny, "k0": 1, "k1": 1, "psi": 1, "band": 1}
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
     ny = y.shape[0]
     ps, _ = psi(par[0], par[1], par[2], t)

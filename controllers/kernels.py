@@ -11,7 +11,7 @@ from numba import njit
 from controllers import computed_torque, funnel_bir2021, funnel_blr2018, funnel_hackl2013, nfctsm
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def law_step(law_id, par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
     if law_id == 0:
         return nfctsm.kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)

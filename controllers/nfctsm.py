@@ -79,10 +79,14 @@ class Params(BandParams):
             raise InvalidParameter(f"variant must be one of {VARIANTS}, got {self.variant!r}")
 
     def as_array(self, ny: int) -> np.ndarray:
+        """[k1, k2, k3, k4 (ny each), γ1, γ2, p1, p2, ε, ρ0, ρ_T, κ, T_f, variant code,
+        k2^(−1/γ1), k2^(1/γ1) (ny each)] — the k2 powers precomputed for the kernel."""
         gains = [per_output(getattr(self, k), ny, k) for k in ("k1", "k2", "k3", "k4")]
         rest = [self.gamma1, self.gamma2, self.p1, self.p2, self.epsilon, *self.band_array(),
                 float(VARIANTS.index(self.variant))]
-        return np.concatenate([*gains, np.array(rest, dtype=float)])
+        k2 = gains[1]
+        return np.concatenate([*gains, np.array(rest, dtype=float), k2 ** (-1.0 / self.gamma1),
+                               k2 ** (1.0 / self.gamma1)])
 
 
 def state_size(ny: int) -> int:
@@ -102,17 +106,18 @@ def signals(ny: int) -> dict[str, int]:
     return {"S": ny, "Lambda": ny, "Y": ny, "band": 1}
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sig(z, a):
     return math.copysign(abs(z) ** a, z) if z != 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
     ny = y.shape[0]
-    g1, g2, p1, p2, eps = par[4 * ny], par[4 * ny + 1], par[4 * ny + 2], par[4 * ny + 3], par[4 * ny + 4]
-    rho0, rho_T, kappa, Tf = par[4 * ny + 5], par[4 * ny + 6], par[4 * ny + 7], par[4 * ny + 8]
-    printed = par[4 * ny + 9] == 1.0
+    b = 4 * ny
+    g1, g2, p1, p2, eps = par[b], par[b + 1], par[b + 2], par[b + 3], par[b + 4]
+    rho0, rho_T, kappa, Tf = par[b + 5], par[b + 6], par[b + 7], par[b + 8]
+    printed = par[b + 9] == 1.0
     r, _ = rho(rho0, rho_T, kappa, Tf, t)
     phi = 1.0 / r
     margin = 1.0
@@ -122,34 +127,39 @@ def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
     if margin <= 0.0:
         return margin
     theta = z[ny]
-    tau = np.empty(ny)
+    inv_g1 = 1.0 / g1
+    gain_theta = theta / (2.0 * eps * eps)
     norm2 = 0.0
+    for a in range(u.shape[0]):
+        u[a] = 0.0
     for i in range(ny):
-        k1, k2, k3, k4 = par[i], par[ny + i], par[2 * ny + i], par[3 * ny + i]
+        k1, k3, k4 = par[i], par[2 * ny + i], par[3 * ny + i]
+        k2_neg, k2_pos = par[b + 10 + i], par[b + 10 + ny + i]  # k2^(−1/γ1), k2^(1/γ1)
         x1 = y[i] - yd[i]
         x2 = ydot[i] - yd1[i]
         xi = z[i]
         xidot = (phi / (1.0 - phi * abs(x1))) ** 2
         sigma = x2 + (k1 + xi) * x1
-        S = x1 + k2 ** (-1.0 / g1) * sig(sigma, 1.0 / g1)
+        # One power per output: a = |σ|^(1/γ1 − 1); then sig(σ, 1/γ1) = σ a and
+        # sig(σ, 2 − 1/γ1) = σ / a (both 0 at σ = 0, where a = 0 for γ1 < 1).
+        pw = abs(sigma) ** (inv_g1 - 1.0)
+        sig_1 = sigma * pw
+        sig_2 = sigma / pw if pw > 0.0 else 0.0
+        S = x1 + k2_neg * sig_1
         if printed:
-            Lam = (1.0 / g1) * k2 ** (1.0 / g1) * abs(sigma) ** (1.0 / g1 - 1.0)
-            Y = (g1 * k2 ** (-1.0 / g1) * sig(sigma, 2.0 - 1.0 / g1) + k1 * g1 * sigma
-                 + f[i] - yd2[i] + (k1 + xi) * x2 + xidot * x1)
+            Lam = inv_g1 * k2_pos * pw
+            Y = g1 * k2_neg * sig_2 + k1 * g1 * sigma + f[i] - yd2[i] + (k1 + xi) * x2 + xidot * x1
         else:
-            Lam = (1.0 / g1) * k2 ** (-1.0 / g1) * abs(sigma) ** (1.0 / g1 - 1.0)
-            Y = (g1 * k2 ** (1.0 / g1) * sig(sigma, 2.0 - 1.0 / g1) + g1 * (k1 + xi) * sigma
-                 + f[i] - yd2[i] + (k1 + xi) * x2 + xidot * x1)
-        tau[i] = -Y - k3 * S - k4 * sig(S, g2) - theta / (2.0 * eps * eps) * Lam * S
+            Lam = inv_g1 * k2_neg * pw
+            Y = (g1 * k2_pos * sig_2 + g1 * (k1 + xi) * sigma + f[i] - yd2[i] + (k1 + xi) * x2
+                 + xidot * x1)
+        tau = -Y - k3 * S - k4 * sig(S, g2) - gain_theta * Lam * S
         norm2 += (Lam * S) ** 2
+        for a in range(u.shape[0]):
+            u[a] += binv[a, i] * tau
         zdot[i] = xidot
         sg[i] = S
         sg[ny + i] = Lam
         sg[2 * ny + i] = Y
     zdot[ny] = p1 * (norm2 / (2.0 * eps * eps) - p2 * theta)
-    for a in range(u.shape[0]):
-        acc = 0.0
-        for i in range(ny):
-            acc += binv[a, i] * tau[i]
-        u[a] = acc
     return margin

@@ -50,14 +50,15 @@ class Performance:
         return rho(self.rho0, self.rho_T, self.kappa, self.Tf, t)[0]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rho(rho0, rho_T, kappa, Tf, t):
     """(ρ(t), ρ̇(t)) of paper eq. (5)."""
     if t >= Tf:
         return rho_T, 0.0
     r = 1.0 - t / Tf
     p = 1.0 / kappa
-    return rho0 * r**p + rho_T, -rho0 * p * r ** (p - 1.0) / Tf
+    rp = r**p  # one power per call: r^(p−1) = r^p / r (r > 0 here)
+    return rho0 * rp + rho_T, -rho0 * p * (rp / r) / Tf
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -77,7 +78,7 @@ class Funnel:
         positive("decay", self.decay)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def psi(psi0, psi_inf, decay, t):
     """(ψ(t), ψ̇(t)) of the exponential funnel."""
     e = math.exp(-decay * t)

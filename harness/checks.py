@@ -71,7 +71,7 @@ def relative_errors(actual: np.ndarray, expected: np.ndarray, floor: float) -> t
     return _relative_errors(a, e, float(floor))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _relative_errors(a, e, floor):
     max_abs = 0.0
     max_rel = 0.0

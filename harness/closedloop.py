@@ -37,7 +37,7 @@ G_PEAK_U, G_ENERGY, G_TV, G_FIRST_VIOL, G_HAVE_PREV, G_N = range(6)
 N_GLOBAL = 6
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def plant_output(model_id, par, q, qvel, y, ydot, f, binv):
     if model_id == 0:
         two_link_arm.output_kernel(par, q, qvel, y, ydot, f, binv)
@@ -45,7 +45,7 @@ def plant_output(model_id, par, q, qvel, y, ydot, f, binv):
         mass_on_car.output_kernel(par, q, qvel, y, ydot, f, binv)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def plant_dynamics(model_id, par, q, qvel, M, c, g, p):
     if model_id == 0:
         two_link_arm.dynamics_kernel(par, q, qvel, M, c, g, p)
@@ -53,7 +53,7 @@ def plant_dynamics(model_id, par, q, qvel, M, c, g, p):
         mass_on_car.dynamics_kernel(par, q, qvel, M, c, g, p)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def reference_eval(ref, t, yd, yd1, yd2):
     for i in range(ref.shape[0]):
         a, w, ph, off = ref[i, 0], ref[i, 1], ref[i, 2], ref[i, 3]
@@ -64,13 +64,13 @@ def reference_eval(ref, t, yd, yd1, yd2):
         yd2[i] = -a * w * w * s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def tones_eval(tones, t, out):
     for k in range(tones.shape[0]):
         out[int(tones[k, 0])] += tones[k, 1] * math.sin(tones[k, 2] * t + tones[k, 3])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def forces_eval(bias, steps, tones, t, out):
     """D(t) into out (nv,)."""
     for j in range(out.shape[0]):
@@ -81,7 +81,7 @@ def forces_eval(bias, steps, tones, t, out):
     tones_eval(tones, t, out)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel, z,
                     meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg):
     """One controller evaluation at time t from the true state (q, q̇).
@@ -93,8 +93,11 @@ def controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel,
     for j in range(nv):
         meas[j] = q[j]
         meas[nv + j] = qvel[j]
-    tones_eval(noise, t, meas)
-    plant_output(model_id, mpar, meas[:nv], meas[nv:], y, ydot, f, binv)
+    if noise.shape[0] == 0:
+        plant_output(model_id, mpar, q, qvel, y, ydot, f, binv)
+    else:
+        tones_eval(noise, t, meas)
+        plant_output(model_id, mpar, meas[:nv], meas[nv:], y, ydot, f, binv)
     reference_eval(ref, t, yd, yd1, yd2)
     margin = law_step(law_id, lpar, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
     for a in range(u.shape[0]):
@@ -105,7 +108,7 @@ def controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel,
     return margin
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always", error_model="numpy")
 def metrics_update(per, glob, t, weight, e, band, rho_T, u, u_prev, t_final):
     """Accumulates the run metrics at one sample of weight ``weight`` [s].
 

@@ -92,7 +92,7 @@ def engine_samples(plant: Plant, qpos: np.ndarray, qvel: np.ndarray, qacc: np.nd
     return EngineSamples(qpos, qvel, qacc, M, bias, passive, inverse)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _engine_loop(forward, inverse_fn, fullM, mp, dp, qpos, qvel, qacc, d_qpos, d_qvel, d_qacc,
                  d_bias, d_passive, d_inverse, M, bias, passive, inverse):
     """The engine side of the cross-check, compiled: per state mj_forward, mj_fullM, mj_inverse."""

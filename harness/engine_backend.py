@@ -25,7 +25,7 @@ STATUS_TEXT = {BOUNDARY: "boundary", NONFINITE: "non-finite state or input", GUA
                WARNING: "MuJoCo warning (the engine reset its state)", TIME_STUCK: "simulation time did not advance"}
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
               model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
               h, K, n_steps, step0, log_every, t_final, rho_T, z, u, u_prev, per, glob, logbuf, cols, out):

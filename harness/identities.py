@@ -40,7 +40,7 @@ POWER_STEP = 1e-4
 POWER_STEPS = 500  # 0.5 s of forced RK4 trajectory at dt = 1e-3 s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _spd_kernel(Ms, out):
     """Per matrix: max |M − Mᵀ|, max |M|, min and max eigenvalue (closed form for 2×2)."""
     n, nv, _ = Ms.shape

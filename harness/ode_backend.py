@@ -23,7 +23,7 @@ from harness import closedloop as cl
 ANALYTIC, ENGINE = 0, 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied,
         model_id, mpar, tpar, act, law_id, lpar, ref, noise, u_max, bias, steps, tones, u, sg):
     """dX for X = [q, q̇, z]; returns the law's margin. u and sg receive the input and signals."""

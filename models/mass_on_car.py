@@ -103,7 +103,7 @@ PARAMS = Params()
 _M1, _M2, _K, _D, _ALPHA, _G = range(6)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def dynamics_kernel(par, q, qvel, M, c, g, p):
     """One state: writes M (2,2), c = C q̇ (2,), g = G (2,), p = passive (2,)."""
     m1, m2, ca = par[_M1], par[_M2], math.cos(par[_ALPHA])
@@ -119,7 +119,7 @@ def dynamics_kernel(par, q, qvel, M, c, g, p):
     p[1] = -(par[_K] * q[1] + par[_D] * qvel[1])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def coriolis_kernel(par, q, qvel, C):
     """One state: C = 0 (M is constant)."""
     for i in range(2):
@@ -127,7 +127,7 @@ def coriolis_kernel(par, q, qvel, C):
             C[i, j] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def output_kernel(par, q, qvel, y, ydot, f, binv):
     """SISO output map: y = x + s cos α, ÿ = f + b u; writes y, ẏ, f (1,) and binv = 1/b (1,1)."""
     m1, m2, k, d, a = par[_M1], par[_M2], par[_K], par[_D], par[_ALPHA]
@@ -139,13 +139,13 @@ def output_kernel(par, q, qvel, y, ydot, f, binv):
     binv[0, 0] = (m1 + m2 * sa2) / sa2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batch_dynamics(par, Q, V, M, c, g, p):
     for i in range(Q.shape[0]):
         dynamics_kernel(par, Q[i], V[i], M[i], c[i], g[i], p[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batch_output(par, Q, V, y, yd, f, binv):
     for i in range(Q.shape[0]):
         output_kernel(par, Q[i], V[i], y[i], yd[i], f[i], binv[i])

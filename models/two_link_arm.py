@@ -104,27 +104,37 @@ PARAMS = Params()
 _M1, _M2, _L1, _L2, _LC1, _I1, _I2, _G, _B1, _B2 = range(10)
 
 
-@njit(cache=True)
-def dynamics_kernel(par, q, qvel, M, c, g, p):
-    """One state: writes M (2,2), c = C q̇ (2,), g = G (2,), p = passive (2,)."""
+@njit(cache=True, error_model="numpy")
+def _mass(par, q, M):
     m1, m2, l1, l2, lc1 = par[_M1], par[_M2], par[_L1], par[_L2], par[_LC1]
     c2 = math.cos(q[1])
-    s2 = math.sin(q[1])
     M[0, 0] = m1 * lc1 * lc1 + par[_I1] + m2 * (l1 * l1 + l2 * l2 + 2.0 * l1 * l2 * c2) + par[_I2]
     M[0, 1] = m2 * (l2 * l2 + l1 * l2 * c2) + par[_I2]
     M[1, 0] = M[0, 1]
     M[1, 1] = m2 * l2 * l2 + par[_I2]
-    h = m2 * l1 * l2 * s2
-    c[0] = -h * qvel[1] * qvel[0] - h * (qvel[0] + qvel[1]) * qvel[1]
-    c[1] = h * qvel[0] * qvel[0]
+
+
+@njit(cache=True, error_model="numpy")
+def _forces(par, q, qvel):
+    """(C q̇, G, passive) as six scalars (no allocation: this runs every control step)."""
+    m1, m2, l1, l2, lc1 = par[_M1], par[_M2], par[_L1], par[_L2], par[_LC1]
+    h = m2 * l1 * l2 * math.sin(q[1])
+    c0 = -h * qvel[1] * qvel[0] - h * (qvel[0] + qvel[1]) * qvel[1]
+    c1 = h * qvel[0] * qvel[0]
     c12 = math.cos(q[0] + q[1])
-    g[0] = par[_G] * ((m1 * lc1 + m2 * l1) * math.cos(q[0]) + m2 * l2 * c12)
-    g[1] = par[_G] * m2 * l2 * c12
-    p[0] = -par[_B1] * qvel[0]
-    p[1] = -par[_B2] * qvel[1]
+    g0 = par[_G] * ((m1 * lc1 + m2 * l1) * math.cos(q[0]) + m2 * l2 * c12)
+    g1 = par[_G] * m2 * l2 * c12
+    return c0, c1, g0, g1, -par[_B1] * qvel[0], -par[_B2] * qvel[1]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
+def dynamics_kernel(par, q, qvel, M, c, g, p):
+    """One state: writes M (2,2), c = C q̇ (2,), g = G (2,), p = passive (2,)."""
+    _mass(par, q, M)
+    c[0], c[1], g[0], g[1], p[0], p[1] = _forces(par, q, qvel)
+
+
+@njit(cache=True, error_model="numpy")
 def coriolis_kernel(par, q, qvel, C):
     """One state: writes the Christoffel-form C(q, q̇) (2,2)."""
     h = par[_M2] * par[_L1] * par[_L2] * math.sin(q[1])
@@ -134,7 +144,7 @@ def coriolis_kernel(par, q, qvel, C):
     C[1, 1] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def paper_coriolis_kernel(par, q, qvel, C):
     """The paper's printed C (eq. 25): right C q̇, not the Christoffel form."""
     h = par[_M2] * par[_L1] * par[_L2] * math.sin(q[1])
@@ -144,19 +154,17 @@ def paper_coriolis_kernel(par, q, qvel, C):
     C[1, 1] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def output_kernel(par, q, qvel, y, ydot, f, binv):
     """Fully actuated output map y = q: ÿ = f + M⁻¹ u with f = M⁻¹(passive − C q̇ − G).
 
     Writes y, ẏ, f (2,) and binv = M (2,2), so that u = binv @ τ realises ÿ = f + τ.
     """
-    M = np.empty((2, 2))
-    c = np.empty(2)
-    g = np.empty(2)
-    p = np.empty(2)
-    dynamics_kernel(par, q, qvel, M, c, g, p)
-    r0 = p[0] - c[0] - g[0]
-    r1 = p[1] - c[1] - g[1]
+    M = binv
+    _mass(par, q, M)
+    c0, c1, g0, g1, p0, p1 = _forces(par, q, qvel)
+    r0 = p0 - c0 - g0
+    r1 = p1 - c1 - g1
     det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
     f[0] = (M[1, 1] * r0 - M[0, 1] * r1) / det
     f[1] = (-M[1, 0] * r0 + M[0, 0] * r1) / det
@@ -164,18 +172,15 @@ def output_kernel(par, q, qvel, y, ydot, f, binv):
     y[1] = q[1]
     ydot[0] = qvel[0]
     ydot[1] = qvel[1]
-    for i in range(2):
-        for j in range(2):
-            binv[i, j] = M[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batch_dynamics(par, Q, V, M, c, g, p):
     for i in range(Q.shape[0]):
         dynamics_kernel(par, Q[i], V[i], M[i], c[i], g[i], p[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _batch_coriolis(kernel_id, par, Q, V, C):
     for i in range(Q.shape[0]):
         if kernel_id == 0:
