@@ -25,8 +25,13 @@ ANALYTIC, ENGINE = 0, 1
 
 @njit(cache=True, error_model="numpy")
 def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied,
-        model_id, mpar, tpar, act, law_id, lpar, ref, noise, u_max, bias, steps, tones, u, sg):
-    """dX for X = [q, q̇, z]; returns the law's margin. u and sg receive the input and signals."""
+        model_id, mpar, tpar, act, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard, u, sg):
+    """dX for X = [q, q̇, z]; returns the law's margin. u and sg receive the input and signals.
+
+    An input beyond the divergence guard (or non-finite) gives dX = NaN without calling the
+    engine: MuJoCo would warn and zero the actuator force, a silently wrong derivative. The
+    solver rejects such trial steps; an accepted state past the guard ends the run (event).
+    """
     nv = act.shape[0]
     ny = ref.shape[0]
     q = X[:nv]
@@ -47,6 +52,11 @@ def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_ap
         for j in range(dX.shape[0]):
             dX[j] = 0.0
         return margin
+    for a in range(u.shape[0]):
+        if not abs(u[a]) <= u_guard:
+            for j in range(dX.shape[0]):
+                dX[j] = np.nan
+            return margin
     dist = np.empty(nv)
     cl.forces_eval(bias, steps, tones, t, dist)
     for j in range(nv):

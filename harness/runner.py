@@ -25,7 +25,7 @@ from typing import Callable
 
 import mujoco
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
 from harness import capi
 from harness import closedloop as cl
@@ -33,6 +33,7 @@ from harness import engine_backend as eb
 from harness import ode_backend as ob
 from harness.layout import Layout
 from harness.plant import Plant, load_plant, set_integrator
+from harness.errors import InputError
 from harness.scenario import Scenario
 
 BACKENDS = ("engine", "engine-ode", "analytic")
@@ -267,7 +268,7 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
     fixed = (capi.MJ_FORWARD, capi.address(model), capi.address(data), data.qpos, data.qvel, data.qacc,
              data.ctrl, data.qfrc_applied, cl.MODEL_IDS[sc.model], nominal.params.as_array(),
              true.params.as_array(), act, sc.law.LAW_ID, sc.law_params.as_array(ny), sc.reference, sc.noise,
-             sc.u_max, sc.forces.bias, sc.forces.steps, sc.forces.tones)
+             sc.u_max, sc.forces.bias, sc.forces.steps, sc.forces.tones, sc.u_guard)
     from harness import engine
 
     warn0 = engine.warning_counts(data)
@@ -279,103 +280,120 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
         nfev[0] += 1
         return dX
 
-    def boundary(t, X):
+    def margins(t, X):
+        """(law margin, guard margin) at an accepted state; both > 0 inside."""
         dX = np.empty_like(X)
-        return ob.rhs(kind, t, X, dX, *fixed, u, sg)
+        m = ob.rhs(kind, t, X, dX, *fixed, u, sg)
+        return m, (sc.u_guard - np.abs(u).max()) if m > 0 else 1.0
 
-    boundary.terminal = True
-    boundary.direction = -1
-
-    def guard(t, X):
-        dX = np.empty_like(X)
-        ob.rhs(kind, t, X, dX, *fixed, u, sg)
-        return sc.u_guard - np.abs(u).max()
-
-    guard.terminal = True
-    guard.direction = -1
-
-    X = np.concatenate([sc.qpos0, sc.qvel0, z0])
-    t, status, message = 0.0, "completed", ""
-    chunk = 1.0
+    solvers = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA, "RK45": RK45, "DOP853": DOP853}
+    X0 = np.concatenate([sc.qpos0, sc.qvel0, z0])
+    try:
+        solver = solvers[sc.method](fun, 0.0, X0, sc.duration, rtol=sc.rtol, atol=sc.atol)
+    except ValueError as exc:
+        raise InputError(f"solver {sc.method}: {exc}") from None
+    status, message = "completed", ""
     log_dt = 1.0 / sc.log_rate_hz
     per, glob = cl.new_metrics(ny)
     u_prev = np.zeros(nu)
     blocks = []
-    next_log = 0.0
     t_final = 0.9 * sc.duration
-    while t < sc.duration - 1e-12:
-        t_stop = min(sc.duration, t + chunk)
-        try:
-            sol = solve_ivp(fun, (t, t_stop), X, method=sc.method, rtol=sc.rtol, atol=sc.atol,
-                            dense_output=True, events=(boundary, guard))
-        except (ValueError, np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError) as exc:
-            status, message = "diverged", f"solver failed at t = {t:.6g} s: {exc}"
-            break
-        new_warn = engine.new_warnings(data, warn0)
-        t_reached = float(sol.t[-1])
-        # Sample the solution: metrics on solver steps ∪ log grid, log rows on the log grid.
-        n_log = int(np.floor((t_reached - next_log) / log_dt + 1e-9)) + 1 if t_reached >= next_log else 0
-        t_log = next_log + log_dt * np.arange(n_log)
-        t_log = t_log[t_log <= t_reached + 1e-12]
-        if t_log.size:
-            next_log = t_log[-1] + log_dt
-        grid = np.union1d(sol.t, t_log)
-        Xg = sol.sol(grid) if grid.size > 1 else sol.y[:, -1:]
-        rows = _sample(sc, layout, kind, fixed, grid, Xg.T, t_log, per, glob, u_prev, t_final, data)
+    X, t = X0, 0.0
+    # Sample points since the last emit: solver points and log-grid points, in time order.
+    pend_t, pend_x, pend_log = [0.0], [X0.copy()], [True]
+    n_log = 1
+    prev_t = [0.0]
+
+    def emit():
+        ts = np.array(pend_t)
+        weights = np.diff(ts, prepend=prev_t[0])
+        rows = _sample(sc, layout, kind, fixed, ts, np.array(pend_x), np.array(pend_log), weights,
+                       per, glob, u_prev, t_final)
         blocks.append(rows)
         if sink is not None and len(rows):
             sink.rows(rows)
-        X = sol.y[:, -1].copy()
-        t = t_reached
+        prev_t[0] = ts[-1]
+        pend_t.clear(), pend_x.clear(), pend_log.clear()
+
+    while solver.status == "running":
+        t_prev = solver.t
+        try:
+            msg = solver.step()
+        except (ValueError, np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError) as exc:
+            status, message = "diverged", f"solver failed at t = {t_prev:.6g} s: {exc}"
+            break
+        if solver.status == "failed":
+            status, message = "diverged", f"solver failed at t = {t_prev:.6g} s: {msg}"
+            break
+        t_new, X_new = solver.t, solver.y.copy()
+        dense = solver.dense_output()
+        stop = None
+        if not np.all(np.isfinite(X_new)):
+            stop = ("diverged", f"non-finite state at t = {t_new:.6g} s")
+        else:
+            m_law, m_guard = margins(t_new, X_new)
+            if m_law <= 0 or m_guard <= 0:
+                # Locate the crossing on the step's interpolant (bisection to ~1e-12 s).
+                which = 0 if m_law <= 0 else 1
+                lo, hi = t_prev, t_new
+                while hi - lo > 1e-12 * max(1.0, hi):
+                    mid = 0.5 * (lo + hi)
+                    if margins(mid, dense(mid))[which] > 0:
+                        lo = mid
+                    else:
+                        hi = mid
+                t_new, X_new = lo, dense(lo)
+                stop = (("boundary", f"{sc.law.NAME}: gain denominator reached zero at t = {hi:.9g} s")
+                        if which == 0 else ("diverged", f"|u| beyond the divergence guard at t = {hi:.6g} s"))
+        new_warn = engine.new_warnings(data, warn0)
         if new_warn:
-            status, message = "diverged", f"MuJoCo warning {', '.join(new_warn)} at t <= {t:.6g} s"
-            break
-        if not np.all(np.isfinite(X)):
-            status, message = "diverged", f"non-finite state at t = {t:.6g} s"
-            break
-        if sol.status == 1:
-            if sol.t_events[0].size:
-                status, message = "boundary", f"{sc.law.NAME}: gain denominator reached zero at t = {t:.6g} s"
-            else:
-                status, message = "diverged", f"|u| beyond the divergence guard at t = {t:.6g} s"
-            break
-        if sol.status < 0:
-            status, message = "diverged", f"solver failed at t = {t:.6g} s: {sol.message}"
-            break
-        if progress:
+            stop = ("diverged", f"MuJoCo warning {', '.join(new_warn)} at t <= {t_new:.6g} s")
+        while n_log * log_dt <= t_new + 1e-12 * max(1.0, t_new):
+            tl = n_log * log_dt
+            if tl < t_new:
+                pend_t.append(tl), pend_x.append(dense(tl)), pend_log.append(True)
+            n_log += 1
+        on_grid = abs(t_new - (n_log - 1) * log_dt) <= 1e-12 * max(1.0, t_new)
+        pend_t.append(t_new), pend_x.append(X_new), pend_log.append(on_grid)
+        X, t = X_new, t_new
+        if stop:
+            status, message = stop
+        elif progress:
             progress(t / sc.duration)
-        if intr.flag:
+        if not stop and intr.flag:
             status, message = "interrupted", f"{intr.flag} at t = {t:.6g} s"
+        if pend_t[-1] - prev_t[0] >= BLOCK_SECONDS or status != "completed" or solver.status != "running":
+            emit()
+        if status != "completed":
             break
+    if pend_t:
+        emit()
     records = np.concatenate(blocks) if blocks else np.empty((0, layout.width))
     return status, message, t, nfev[0], records, per, glob, X
 
 
-def _sample(sc, layout, kind, fixed, grid, Xg, t_log, per, glob, u_prev, t_final, data):
-    """Re-evaluates the controller on the solution: metrics on ``grid``, rows at ``t_log``."""
+def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev, t_final):
+    """Re-evaluates the controller on the solution: metrics at every point, rows where ``is_log``."""
     cols = layout.columns()
     nv, ny, nu = layout.nv, layout.ny, layout.nu
-    rows = np.full((t_log.size, layout.width), np.nan)
-    log_idx = np.searchsorted(grid, t_log)
-    is_log = np.zeros(grid.size, dtype=bool)
-    is_log[log_idx] = True
+    rows = np.full((int(is_log.sum()), layout.width), np.nan)
     u = np.empty(nu)
     sg = np.empty(layout.nsig)
-    dX = np.empty(Xg.shape[1])
+    dX = np.empty(xs.shape[1])
     dist = np.empty(nv)
-    weights = np.diff(grid, append=grid[-1])
+    yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny)
+    y, ydot, f, binv = np.empty(ny), np.empty(ny), np.empty(ny), np.empty((nu, ny))
     r = 0
-    for k, (tk, x) in enumerate(zip(grid, Xg)):
+    for k in range(ts.size):
+        tk, x = ts[k], xs[k]
         margin = ob.rhs(kind, tk, x, dX, *fixed, u, sg)
-        yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny)
         cl.reference_eval(sc.reference, tk, yd, yd1, yd2)
-        y, ydot, f, binv = np.empty(ny), np.empty(ny), np.empty(ny), np.empty((nu, ny))
         cl.plant_output(cl.MODEL_IDS[sc.model], fixed[9], x[:nv], x[nv:2 * nv], y, ydot, f, binv)
         band = sg[-1]
         e = y - yd
         if margin > 0:
             cl.metrics_update(per, glob, tk, weights[k], e, band, _rho_T(sc), u, u_prev, t_final)
-        if is_log[k] and r < rows.shape[0]:
+        if is_log[k]:
             row = rows[r]
             cl.forces_eval(sc.forces.bias, sc.forces.steps, sc.forces.tones, tk, dist)
             row[0] = tk
@@ -392,7 +410,7 @@ def _sample(sc, layout, kind, fixed, grid, Xg, t_log, per, glob, u_prev, t_final
             row[cols["sig"]] = sg
             row[cols["law_margin"]] = margin
             r += 1
-    return rows[:r]
+    return rows
 
 
 def finalize_metrics(per, glob, t_end, sc: Scenario, wall: float, steps: int, backend: str) -> dict:

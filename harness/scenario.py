@@ -49,9 +49,9 @@ TOP_TABLES = ("meta", "model", "initial", "reference", "controller", "disturbanc
 
 
 def _unknown(key: str, valid, where: str):
-    near = difflib.get_close_matches(key, list(valid), n=1)
+    near = difflib.get_close_matches(str(key), [str(v) for v in valid], n=1, cutoff=0.5)
     hint = f"; did you mean {near[0]!r}?" if near else ""
-    return InputError(f"unknown key {where}{key!r}{hint} (valid: {', '.join(sorted(valid))})")
+    return InputError(f"unknown key '{where}{key}'{hint} (valid: {', '.join(sorted(map(str, valid)))})")
 
 
 def _check_keys(table: dict, valid, where: str):
@@ -255,7 +255,10 @@ def resolve(raw: dict, name: str) -> Scenario:
     from harness.plant import INTEGRATORS
 
     if sim["integrator"] not in INTEGRATORS:
-        raise _unknown(sim["integrator"], INTEGRATORS, "simulation.integrator value ")
+        near = difflib.get_close_matches(str(sim["integrator"]), list(INTEGRATORS), n=1, cutoff=0.3)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise InputError(f"simulation.integrator must be one of {', '.join(INTEGRATORS)}, "
+                         f"got {sim['integrator']!r}{hint}")
     if sim["method"] not in ("Radau", "BDF", "LSODA", "RK45", "DOP853"):
         raise InvalidParameter(f"simulation.method must be Radau, BDF, LSODA, RK45 or DOP853, got {sim['method']!r}")
     rtol = _number(sim["rtol"], "simulation.rtol", positive=True)

@@ -1,0 +1,74 @@
+"""``harness list`` and ``harness run``: JSON shape, exit codes, config printing, bad input."""
+
+import json
+
+import pytest
+
+from conftest import run_cli
+
+
+def test_list():
+    proc = run_cli("list", "--json")
+    assert proc.returncode == 0
+    names = {r["name"] for r in json.loads(proc.stdout)}
+    assert "arm-nfctsm" in names and "car-funnel-blr2018-disturbed" in names
+
+
+def test_run_json_shape():
+    proc = run_cli("run", "arm-nfctsm", "--backend", "analytic", "--duration", "0.5", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    for key in ("scenario", "backend", "status", "t_end", "log", "metrics", "final_state"):
+        assert key in out
+    assert out["status"] == "completed" and out["backend"] == "analytic"
+    assert set(out["final_state"]) == {"q", "qvel", "xi", "theta_hat"}
+    m = out["metrics"]
+    for key in ("constraint", "max_abs_error", "final_abs_error", "overshoot", "settling_time", "peak_abs_u",
+                "control_energy", "total_variation_u", "wall_time", "steps_per_second"):
+        assert key in m
+
+
+def test_show_config_prints_resolved_toml():
+    proc = run_cli("run", "arm-nfctsm", "--show-config", "--set", "controller.epsilon=0.01")
+    assert proc.returncode == 0
+    assert "epsilon = 0.01" in proc.stdout and "[simulation]" in proc.stdout
+    assert "u_guard = 1000000000.0" in proc.stdout  # defaults are shown too
+
+
+def test_diverged_run_exits_1():
+    proc = run_cli("run", "arm-nfctsm", "--duration", "0.5", "--set", "simulation.timestep=1e-3", "--json")
+    assert proc.returncode == 1
+    assert json.loads(proc.stdout)["status"] in ("diverged", "boundary")
+
+
+@pytest.mark.parametrize("args,match", [
+    (("run", "arm-nfctms"), "did you mean 'arm-nfctsm'"),
+    (("run", "arm-nfctsm", "--backend", "gpu"), "unknown backend 'gpu'"),
+    (("run", "arm-nfctsm", "--set", "controller.gamma1=1.5"), "gamma1 must lie in (0.5, 1)"),
+    (("run", "arm-nfctsm", "--set", "controller.gama1=0.8"), "did you mean 'gamma1'"),
+    (("run", "arm-nfctsm", "--duration", "-1"), "--duration must be a positive number"),
+    (("run", "/nonexistent/x.toml"), "not found"),
+    (("run", "arm-nfctsm", "--set", "initial.qpos=[2.0, 0.0]"), "rho(0)"),
+])
+def test_bad_input_exits_2_in_one_line(args, match):
+    proc = run_cli(*args)
+    assert proc.returncode == 2, proc.stdout
+    assert match in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_malformed_toml(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[model\nname = 1")
+    proc = run_cli("run", str(path))
+    assert proc.returncode == 2 and "not valid TOML" in proc.stderr
+
+
+def test_find_max_period_bisects():
+    proc = run_cli("run", "arm-nfctsm", "--duration", "0.02", "--find-max-period", "--period-bounds",
+                   "1e-6", "1e-3", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    lo, hi = out["max_stable_period"], out["min_unstable_period"]
+    assert 1e-6 <= lo < hi <= 1e-3 and hi / lo <= 1.1
+    assert all(p["stable"] == (p["period"] <= lo) for p in out["history"])

@@ -1,0 +1,125 @@
+"""Scenario files: defaults in one place, unknown keys named with a suggestion, bad values."""
+
+import math
+
+import pytest
+
+from harness import scenario
+from harness.errors import InputError, InvalidParameter
+
+BASE = {"model": {"name": "two_link_arm"}, "controller": {"law": "computed-torque"}}
+
+
+def resolve(**tables):
+    raw = {**BASE, **tables}
+    return scenario.resolve(raw, "test")
+
+
+@pytest.mark.parametrize("name", sorted(scenario.registered()))
+def test_every_registered_scenario_resolves_and_round_trips(name, tmp_path):
+    sc = scenario.load(name)
+    text = scenario.to_toml(sc.config)
+    path = tmp_path / "copy.toml"
+    path.write_text(text)
+    again = scenario.load(str(path))
+    assert again.config == sc.config
+
+
+def test_names_follow_model_law():
+    names = set(scenario.registered())
+    for law in ("nfctsm", "funnel-blr2018", "funnel-bir2021", "funnel-hackl2013", "computed-torque"):
+        assert f"arm-{law}" in names and f"arm-{law}-disturbed" in names
+    for law in ("nfctsm", "funnel-blr2018", "funnel-bir2021", "computed-torque"):
+        assert f"car-{law}" in names and f"car-{law}-disturbed" in names
+
+
+def test_defaults_fill_in():
+    sc = resolve()
+    assert sc.duration == scenario.SIMULATION_DEFAULTS["duration"]
+    assert sc.control_period == sc.timestep
+    assert sc.config["controller"]["kp"] == 100.0  # from controllers/computed_torque.Params
+    assert sc.reference[:, 1].tolist() == [1.0, 2.0]  # the model's reference (paper: sin t, sin 2t)
+
+
+@pytest.mark.parametrize("tables,match", [
+    ({"simulaton": {}}, "did you mean 'simulation'"),
+    ({"simulation": {"timestpe": 1e-3}}, "did you mean 'timestep'"),
+    ({"controller": {"law": "computed-torque", "kq": 1.0}}, "did you mean 'kp'"),
+    ({"controller": {"law": "nfctsm", "gamma": 0.9}}, "did you mean 'gamma1'|'gamma2'"),
+    ({"controller": {"law": "funel-blr2018"}}, "did you mean 'funnel-blr2018'"),
+    ({"disturbance": {"amplitud": 1.0}}, "did you mean 'amplitude'"),
+    ({"disturbance": {"mismatch": {"payload": 0.2}}}, "did you mean 'payload_mass'"),
+    ({"logging": {"rate": 10}}, "did you mean 'rate_hz'"),
+])
+def test_unknown_keys_suggest_the_nearest(tables, match):
+    with pytest.raises(InputError, match=match):
+        resolve(**tables)
+
+
+@pytest.mark.parametrize("tables,exc,match", [
+    ({"simulation": {"timestep": 0}}, InputError, "timestep must be > 0"),
+    ({"simulation": {"timestep": "fast"}}, InputError, "timestep must be a number"),
+    ({"simulation": {"duration": float("nan")}}, InputError, "duration must be finite"),
+    ({"simulation": {"timestep": 1e-4, "control_period": 1.5e-4}}, InvalidParameter, "whole multiple"),
+    ({"simulation": {"integrator": "rk4"}}, InputError, "RK4"),
+    ({"simulation": {"seed": 1.5}}, InputError, "seed must be an integer"),
+    ({"initial": {"qpos": [float("nan"), 0.0]}}, InputError, "initial.qpos must be finite"),
+    ({"initial": {"qpos": [0.0]}}, InputError, "list of 2"),
+    ({"reference": {"amplitude": [float("inf"), 1.0]}}, InputError, "finite"),
+    ({"disturbance": {"kind": "constant", "amplitude": 1e11}}, InvalidParameter, "1e10"),
+    ({"disturbance": {"kind": "constant", "amplitude": float("nan")}}, InvalidParameter, "finite"),
+    ({"disturbance": {"kind": "sinusoid", "amplitude": 1.0, "omega": -1.0}}, InvalidParameter, "omega"),
+    ({"disturbance": {"kind": "wind"}}, InvalidParameter, "kind must be one of"),
+    ({"disturbance": {"u_max": 0.0}}, InvalidParameter, "u_max"),
+    ({"logging": {"enabled": "yes"}}, InputError, "true or false"),
+    ({"model": {"name": "pendulum"}}, InputError, "unknown model"),
+    ({"model": {}}, InputError, "needs name"),
+])
+def test_bad_values_name_the_key(tables, exc, match):
+    with pytest.raises(exc, match=match):
+        resolve(**tables)
+
+
+def test_missing_controller_table():
+    with pytest.raises(InputError, match=r"\[controller\] needs law"):
+        scenario.resolve({"model": {"name": "two_link_arm"}}, "x")
+
+
+def test_overrides_parse_toml_values():
+    sc = scenario.load("arm-nfctsm", ["controller.epsilon=0.01", "simulation.integrator=RK4",
+                                      "controller.k1=[2.0, 3.0]"], duration=0.5)
+    assert sc.law_params.epsilon == 0.01 and sc.integrator == "RK4" and sc.duration == 0.5
+    assert sc.law_params.k1 == (2.0, 3.0)
+    with pytest.raises(InputError, match="dotted.key=value"):
+        scenario.load("arm-nfctsm", ["controller.epsilon"])
+
+
+def test_unknown_scenario_suggests():
+    with pytest.raises(InputError, match="did you mean 'arm-nfctsm'"):
+        scenario.load("arm-nfctms")
+
+
+def test_disturbance_composition_and_noise_std():
+    import numpy as np
+
+    sc = resolve(disturbance={"kind": "step", "amplitude": [1.0, 0.0], "t_step": 0.5, "bias": [0.1, 0.2],
+                              "extra": [{"kind": "noise", "amplitude": [0.0, 0.3], "bandwidth": 30.0,
+                                         "tones": 64, "seed": 3}]})
+    t = np.linspace(0, 200, 200001)
+    d = sc.forces.evaluate(t)
+    assert d[0, 0] == pytest.approx(0.1) and d[-1, 0] == pytest.approx(1.1)
+    assert np.std(d[:, 1]) == pytest.approx(0.3, rel=0.05)  # band-limited noise has the stated std
+    again = resolve(disturbance={"kind": "noise", "amplitude": 0.3, "seed": 3})
+    other = resolve(disturbance={"kind": "noise", "amplitude": 0.3, "seed": 4})
+    assert not np.array_equal(again.forces.tones, other.forces.tones)
+    assert math.isinf(sc.u_max[0])
+
+
+@pytest.mark.parametrize("law,field,bad", [
+    ("funnel-blr2018", "psi0", 0.0), ("funnel-blr2018", "psi_inf", 5.0), ("funnel-bir2021", "decay", -1.0),
+    ("funnel-hackl2013", "psi1_scale", 0.0), ("computed-torque", "kp", -1.0), ("computed-torque", "kd", 0.0),
+    ("nfctsm", "gamma1", 1.2), ("nfctsm", "epsilon", 0.0),
+])
+def test_out_of_range_law_parameters(law, field, bad):
+    with pytest.raises(InvalidParameter, match=field):
+        resolve(controller={"law": law, field: bad})
