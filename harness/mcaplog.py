@@ -1,0 +1,22 @@
+"""Run logs as MCAP files: the one import for writing, reading and salvaging them.
+
+    from harness.mcaplog import RunLogWriter, read_log, read_summary, recover
+
+    with RunLogWriter(pathlib.Path("logs/run.mcap"), flush_interval=0.5) as log:
+        log.add_channel("/state", {"q": 2, "qvel": 2})
+        log.metadata("run", {"model": "two_link_arm", "dt": 1e-3})
+        log.write("/state", t, q=q, qvel=qvel)          # t (n,), q (n, 2), qvel (n, 2)
+        log.event(t[-1], "INFO", "runner", "done")
+    data = read_log("logs/run.mcap")                    # data.channels["/state"]["q"]: (n, 2)
+
+Modules: :mod:`harness.logformat` (the format: JSON messages with Foxglove-plottable
+schemas, exact float encoding, CRC coverage), :mod:`harness.logwriter` (writing, crash
+safety), :mod:`harness.logreader` (checked reading, the summary, salvage). Every failure is a
+:class:`~harness.errors.LogError`. ``docs/foxglove_layout.json`` is a Foxglove layout for
+these logs.
+"""
+
+from harness.logreader import LogData, read_log, read_summary, recover
+from harness.logwriter import RunLogWriter
+
+__all__ = ["LogData", "RunLogWriter", "read_log", "read_summary", "recover"]
