@@ -76,7 +76,89 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--period-bounds", type=float, nargs=2, default=(1e-7, 1e-2), metavar=("LOW", "HIGH"),
                    help="bounds for --find-max-period [s] (default: 1e-7 1e-2)")
     r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("replay", help="summarise, plot or re-verify a run log",
+                        description="Print a log's scenario, status, metrics and channel counts (from the "
+                                    "MCAP summary section), draw its figures, or re-run it from its own "
+                                    "scenario record and MJCF and compare every logged signal.")
+    rp.add_argument("log", help="an .mcap written by harness run")
+    rp.add_argument("--plot", metavar="DIR", help="draw the standard figures into DIR")
+    rp.add_argument("--verify", action="store_true", help="re-run and compare every logged signal")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(func=cmd_replay)
+
+    rc = sub.add_parser("recover", help="salvage a truncated or unfinished log into a valid MCAP")
+    rc.add_argument("input", help="damaged or .partial log")
+    rc.add_argument("output", help="where to write the salvaged MCAP")
+    rc.add_argument("--json", action="store_true")
+    rc.set_defaults(func=cmd_recover)
     return parser
+
+
+def cmd_replay(args) -> int:
+    from pathlib import Path
+
+    from harness import replay
+    from harness.errors import LogError
+
+    path = Path(args.log)
+    if not path.is_file():
+        raise LogError(f"log not found: {path}")
+    out = {"summary": replay.summary(path)}
+    if args.plot:
+        from harness import plots
+        from harness.mcaplog import read_log
+
+        data = read_log(path)
+        title = out["summary"]["scenario"] or path.stem
+        out["figures"] = [str(p) for p in plots.standard_figures(data.channels, title, Path(args.plot))]
+    rc = 0
+    if args.verify:
+        out["verify"] = replay.verify(path)
+        rc = 0 if out["verify"]["passed"] else 1
+    if args.json:
+        print(json.dumps(out, indent=2, default=_json_default))
+        return rc
+    s = out["summary"]
+    print(f"{s['log']}\n  scenario {s['scenario']} on {s['backend']}: {s['status']}"
+          + (f" ({s['message']})" if s["message"] else "") + f", t_end {s['t_end']}")
+    if s["metrics"]:
+        m = s["metrics"]
+        print(f"  max |e| {m['max_abs_error']}, final |e| {m['final_abs_error']}, peak |u| {m['peak_abs_u']:.4g}, "
+              f"energy {m['control_energy']:.4g}, violations {m['constraint']['violations']}")
+    print("  channels: " + ", ".join(f"{k} {v}" for k, v in s["channels"].items()))
+    for f in out.get("figures", []):
+        print(f"  figure {f}")
+    if "verify" in out:
+        v = out["verify"]
+        if v["versions_differ"]:
+            print("  recorded with other versions: " + ", ".join(f"{k} {a} (now {b})" for k, (a, b) in v["versions_differ"].items()))
+        print(f"  verify: {'PASS' if v['passed'] else 'FAIL'} (bit-identical: {v['bit_identical']}, worst relative "
+              f"difference {v['worst_relative_diff']:.3g}, tolerance {v['tolerance']:g})")
+        for topic, fields in v["channels"].items():
+            worst = max((d["max_abs_diff"] for d in fields.values()), default=0.0)
+            print(f"    {topic}: largest difference {worst:.3g}")
+    return rc
+
+
+def cmd_recover(args) -> int:
+    from pathlib import Path
+
+    from harness.errors import LogError
+    from harness.mcaplog import recover
+
+    src, dst = Path(args.input), Path(args.output)
+    if not src.is_file():
+        raise LogError(f"log not found: {src}")
+    if dst.resolve() == src.resolve():
+        raise LogError("recover needs a different output path than its input")
+    counts = recover(src, dst)
+    if args.json:
+        print(json.dumps({"input": str(src), "output": str(dst), "kept": counts}, indent=2))
+    else:
+        print(f"salvaged {sum(counts.values())} messages into {dst}: "
+              + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    return 0
 
 
 def cmd_list(args) -> int:
@@ -146,7 +228,7 @@ def cmd_run(args) -> int:
         return 0
     update, done = _progress_printer()
     try:
-        result = runner.run(sc, args.backend, progress=update)
+        result = runner.run(sc, args.backend, progress=update, out_dir=args.out)
     finally:
         done()
     if args.json:

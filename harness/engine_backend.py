@@ -9,7 +9,8 @@ The loop runs in numba and calls ``mj_step`` through ``harness.capi``; per step 
 at the cost of a few compares, that the state and input are finite, |u| is below the
 divergence guard, the engine's time advanced and no MuJoCo warning was raised (MuJoCo would
 otherwise reset the state silently). The Python driver runs blocks of steps, hands each
-block's log rows to the logger and keeps everything computed before a stop.
+block's log rows to the logger and keeps everything computed before a stop. The loop
+releases the GIL (``nogil``), so the logger's thread encodes block k while block k + 1 runs.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ STATUS_TEXT = {BOUNDARY: "boundary", NONFINITE: "non-finite state or input", GUA
                WARNING: "MuJoCo warning (the engine reset its state)", TIME_STUCK: "simulation time did not advance"}
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
               model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
               h, K, n_steps, step0, log_every, t_final, rho_T, z, u, u_prev, per, glob, logbuf, cols, out):

@@ -49,7 +49,7 @@ class Plant:
 
 
 def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict | None = None,
-               timestep: float | None = None, integrator: str | None = None) -> Plant:
+               timestep: float | None = None, integrator: str | None = None, xml: str | None = None) -> Plant:
     """Loads, validates and pairs a model with its analytic twin.
 
     Args:
@@ -58,6 +58,7 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
       variant: PyMJCF changes understood by the module's ``build`` (e.g. ``payload_mass``).
       timestep: overrides ``<option timestep>`` [s] when given.
       integrator: overrides ``<option integrator>`` (``Euler``, ``implicit``, ``implicitfast``, ``RK4``).
+      xml: exact MJCF text to compile as is (e.g. a log's attachment); no variant is applied.
 
     Raises:
       InputError / ModelError: unknown name, unreadable MJCF, a model that does not fit.
@@ -67,6 +68,18 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
     unknown = sorted(set(variant) - set(module.VARIANT_KEYS))
     if unknown:
         raise ModelError(f"{name}: unknown variant key {unknown[0]!r} (known: {', '.join(module.VARIANT_KEYS)})")
+    if xml is not None:
+        # Exactly this text, compiled as is (a log's attachment): no PyMJCF round trip.
+        try:
+            model = mujoco.MjModel.from_xml_string(xml)
+        except Exception as exc:
+            raise ModelError(f"the given MJCF text does not compile: {base._one_line(exc)}") from None
+        if timestep is not None or integrator is not None:
+            names = {v: k for k, v in INTEGRATORS.items()}
+            set_integrator(model, integrator or names[int(model.opt.integrator)],
+                           timestep if timestep is not None else model.opt.timestep)
+        return Plant(name=name, module=module, model=model, params=module.params_from_model(model), xml=xml,
+                     source="MJCF text (from a log)", variant={})
     if mjcf_path is not None:
         model = base.compile_path(mjcf_path)  # MuJoCo's own message first, with its line.
         root = base.load_root(mjcf_path)

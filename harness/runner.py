@@ -21,6 +21,7 @@ import dataclasses
 import math
 import signal
 import time
+from pathlib import Path
 from typing import Callable
 
 import mujoco
@@ -29,6 +30,7 @@ from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
 from harness import capi
 from harness import closedloop as cl
+from harness import runlog
 from harness import engine_backend as eb
 from harness import ode_backend as ob
 from harness.layout import Layout
@@ -92,11 +94,17 @@ class Interrupt:
         return False
 
 
-def plants(sc: Scenario) -> tuple[Plant, Plant]:
-    """(nominal plant for the controller, simulated plant with mismatch, timestep, integrator)."""
-    nominal = load_plant(sc.model, variant=sc.variant)
-    true = load_plant(sc.model, variant={**sc.variant, **sc.mismatch}, timestep=sc.timestep,
-                      integrator=sc.integrator)
+def plants(sc: Scenario, mjcf_xml: str | None = None, nominal_xml: str | None = None) -> tuple[Plant, Plant]:
+    """(nominal plant for the controller, simulated plant: variant + mismatch, timestep, integrator)."""
+    if nominal_xml is not None:
+        nominal = load_plant(sc.model, xml=nominal_xml)
+    else:
+        nominal = load_plant(sc.model, variant=sc.variant)
+    if mjcf_xml is not None:
+        true = load_plant(sc.model, xml=mjcf_xml, timestep=sc.timestep, integrator=sc.integrator)
+    else:
+        true = load_plant(sc.model, variant={**sc.variant, **sc.mismatch}, timestep=sc.timestep,
+                          integrator=sc.integrator)
     return nominal, true
 
 
@@ -117,23 +125,42 @@ def _actuation(plant: Plant) -> np.ndarray:
     return act
 
 
-def run(sc: Scenario, backend: str = "engine", *, sink=None,
-        progress: Callable[[float], None] | None = None) -> RunResult:
-    """Runs a scenario. ``sink`` (optional) receives ``rows(block)`` and ``event(...)`` as the run goes."""
-    if backend not in BACKENDS:
-        from harness.errors import InputError
+def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, mjcf_xml: str | None = None,
+        nominal_xml: str | None = None, progress: Callable[[float], None] | None = None) -> RunResult:
+    """Runs a scenario; with logging enabled in the scenario, writes its MCAP as it goes.
 
+    Args:
+      out_dir: folder for the log (default ``logs/``); ``log_file`` names the file exactly.
+      mjcf_xml, nominal_xml: the exact MJCF of the simulated and nominal plants (replay
+        re-runs from a log's attachments); default: built from the scenario.
+    """
+    if backend not in BACKENDS:
         raise InputError(f"unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
-    nominal, true = plants(sc)
+    nominal, true = plants(sc, mjcf_xml, nominal_xml)
     layout = layout_for(sc, true)
     ny = sc.ny
     y0 = _initial_error(sc, nominal)
+    check_start(sc, nominal)  # before any step, and before a log claims anything
+    sink = None
+    if sc.log_enabled:
+        path = Path(log_file) if log_file else runlog.log_path(Path(out_dir) if out_dir else runlog.default_dir(), sc.name, backend)
+        sink = runlog.RunLog(path, sc, backend, layout, true, nominal)
     t0 = time.perf_counter()
-    with Interrupt() as intr:
-        if backend == "engine":
-            out = _run_engine(sc, nominal, true, layout, sink, progress, intr)
-        else:
-            out = _run_ode(sc, nominal, true, layout, backend, sink, progress, intr)
+    try:
+        with Interrupt() as intr:
+            if backend == "engine":
+                threaded = runlog.ThreadedSink(sink) if sink is not None else None
+                try:
+                    out = _run_engine(sc, nominal, true, layout, threaded, progress, intr)
+                finally:
+                    if threaded is not None:
+                        threaded.join()
+            else:
+                out = _run_ode(sc, nominal, true, layout, backend, sink, progress, intr)
+    except BaseException:
+        if sink is not None:
+            sink.abort()
+        raise
     wall = time.perf_counter() - t0
     status, message, t_end, steps, rows, per, glob, state = out
     metrics = finalize_metrics(per, glob, t_end, sc, wall, steps, backend)
@@ -152,7 +179,10 @@ def run(sc: Scenario, backend: str = "engine", *, sink=None,
                        "name": {"boundary": "funnel_boundary" if sc.law.NAME != "nfctsm" else "constraint_boundary",
                                 "diverged": "divergence", "interrupted": "interrupted"}[status], "message": message})
     events.append({"t": t_end, "level": "INFO", "name": "end", "message": f"status {status}"})
-    return RunResult(sc.name, backend, status, message, t_end, steps, wall, metrics, final, layout, rows, events)
+    result = RunResult(sc.name, backend, status, message, t_end, steps, wall, metrics, final, layout, rows, events)
+    if sink is not None:
+        result.log = str(sink.finish(result))
+    return result
 
 
 def _initial_error(sc: Scenario, plant: Plant) -> list:
@@ -191,7 +221,6 @@ def check_start(sc: Scenario, plant: Plant) -> None:
 
 
 def _run_engine(sc, nominal, true, layout, sink, progress, intr):
-    check_start(sc, nominal)
     model = true.model
     data = mujoco.MjData(model)
     data.qpos[:] = sc.qpos0
@@ -255,7 +284,6 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
 
 
 def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
-    check_start(sc, nominal)
     model = true.model
     data = mujoco.MjData(model)
     ny, nv, nu = sc.ny, model.nv, model.nu

@@ -9,6 +9,19 @@ ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _log_dir(tmp_path_factory):
+    """Runs made by tests log under a temporary folder, not the checkout's logs/."""
+    path = tmp_path_factory.mktemp("logs")
+    old = os.environ.get("HARNESS_LOG_DIR")
+    os.environ["HARNESS_LOG_DIR"] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop("HARNESS_LOG_DIR", None)
+    else:
+        os.environ["HARNESS_LOG_DIR"] = old
+
+
 @pytest.fixture(scope="session")
 def arm_plant():
     from harness.plant import load_plant

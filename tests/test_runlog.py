@@ -1,0 +1,213 @@
+"""Run logs end to end: what the runner writes, replay/verify, salvage after SIGKILL, signals."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, run_cli
+from harness import replay, runlog, runner, scenario
+from harness.mcaplog import RunLogWriter, read_log, read_summary, recover
+
+
+@pytest.fixture(scope="module")
+def engine_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runlog")
+    sc = scenario.load("arm-nfctsm-disturbed", duration=1.2)  # several 0.5 s flush windows
+    r = runner.run(sc, "engine", out_dir=out)
+    return sc, r
+
+
+def test_log_name_and_round_trip(engine_run):
+    sc, r = engine_run
+    path = Path(r.log)
+    assert path.suffix == ".mcap" and path.name.startswith("arm-nfctsm-disturbed-engine-")
+    assert not Path(str(path) + ".partial").exists()
+    data = read_log(path)
+    fresh = runlog.channel_arrays(r.layout, r.records, "engine")
+    for topic, fields in fresh.items():
+        for f, arr in fields.items():
+            assert np.array_equal(data.channels[topic][f], arr), (topic, f)
+
+
+def test_counts_metadata_and_attachments(engine_run):
+    sc, r = engine_run
+    data = read_log(r.log)
+    run = data.metadata["run"]
+    assert run["message_counts"] == data.message_counts
+    assert run["status"] == "completed" and run["scenario_sha256"] == runlog.scenario_sha256(sc.config)
+    assert data.metadata["scenario"]["config"] == json.loads(json.dumps(sc.config))
+    assert set(data.metadata["versions"]) >= {"harness", "git_commit", "mujoco", "dm_control", "numpy", "scipy",
+                                               "python", "platform"}
+    assert b"payload" in data.attachments["model.xml"]  # the mismatch is in the engine's MJCF
+    assert b"payload" not in data.attachments["nominal.xml"]
+    names = [e["name"] for e in data.events]
+    assert names[0] == "start" and names[-1] == "end"
+    assert data.metadata["metrics"]["peak_abs_u"] == r.metrics["peak_abs_u"]
+
+
+def test_summary_without_reading_chunks(engine_run):
+    _, r = engine_run
+    s = replay.summary(r.log)
+    assert s["status"] == "completed" and s["channels"]["/state"] == len(r.records)
+
+
+def test_verify_passes_on_a_fresh_log(engine_run):
+    _, r = engine_run
+    v = replay.verify(r.log)
+    assert v["passed"] and v["bit_identical"] and not v["versions_differ"]
+
+
+def _reencode_with_one_change(src: Path, dst: Path):
+    """A valid MCAP (fresh CRCs) with the same content except one logged value."""
+    data = read_log(src)
+    with RunLogWriter(dst) as w:
+        for topic, widths in data.fields.items():
+            w.add_channel(topic, widths)
+        for name, rec in data.metadata.items():
+            w.metadata(name, rec)
+        for name, blob in data.attachments.items():
+            w.attachment(name, "application/xml", blob)
+        for topic, fields in data.channels.items():
+            arrays = {k: v.copy() for k, v in fields.items() if k != "t"}
+            if topic == "/tracking":
+                arrays["e"][len(arrays["e"]) // 2, 0] += 1e-9
+            w.write(topic, fields["t"], **arrays)
+        for ev in data.events:
+            w.event(ev["t"], {1: "DEBUG", 2: "INFO", 3: "WARNING", 4: "ERROR", 5: "FATAL"}[ev["level"]],
+                    ev["name"], ev["message"])
+    return dst
+
+
+def test_verify_fails_on_a_changed_value(engine_run, tmp_path):
+    _, r = engine_run
+    bad = _reencode_with_one_change(Path(r.log), tmp_path / "changed.mcap")
+    read_log(bad)  # a valid file: only the comparison can catch it
+    v = replay.verify(bad)
+    assert not v["passed"] and not v["bit_identical"]
+    assert v["channels"]["/tracking"]["e"]["max_abs_diff"] == pytest.approx(1e-9, rel=1e-3)
+    assert v["channels"]["/state"]["q"]["identical"]
+    proc = run_cli("replay", str(bad), "--verify")
+    assert proc.returncode == 1 and "FAIL" in proc.stdout
+
+
+def test_replay_cli_and_plot(engine_run, tmp_path):
+    _, r = engine_run
+    proc = run_cli("replay", r.log, "--plot", str(tmp_path / "figs"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert all(Path(f).stat().st_size > 1000 for f in out["figures"])
+    proc = run_cli("replay", str(tmp_path / "missing.mcap"))
+    assert proc.returncode == 2 and "not found" in proc.stderr
+
+
+def test_damaged_log_is_a_one_line_error(engine_run, tmp_path):
+    _, r = engine_run
+    blob = Path(r.log).read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(blob[: len(blob) // 2])
+    proc = run_cli("replay", str(cut))
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    proc = run_cli("recover", str(cut), str(tmp_path / "salvaged.mcap"), "--json")
+    assert proc.returncode == 0, proc.stderr
+    kept = json.loads(proc.stdout)["kept"]
+    assert 0 < kept["/state"] < len(r.records)
+
+
+CHILD = """
+import sys, json
+from harness import runner, scenario
+sc = scenario.load("arm-nfctsm", duration=10.0)
+def progress(frac):
+    print(frac * sc.duration, flush=True)
+runner.run(sc, "engine", log_file=sys.argv[1], progress=progress)
+"""
+
+
+def test_sigkill_then_recover_keeps_a_prefix_of_the_run(tmp_path):
+    path = tmp_path / "killed.mcap"
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(path)], cwd=ROOT, stdout=subprocess.PIPE,
+                            text=True, env={**os.environ})
+    t_seen = 0.0
+    deadline = time.monotonic() + 120
+    while t_seen < 1.3 and time.monotonic() < deadline:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        t_seen = float(line)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    partial = Path(str(path) + ".partial")
+    assert partial.exists() and not path.exists()
+    out = tmp_path / "salvaged.mcap"
+    kept = recover(partial, out)
+    data = read_log(out)
+    t = data.channels["/state"]["t"]
+    assert kept["/state"] == len(t) > 0
+    # At most one flush interval (0.5 s of sim time) plus one runner block is lost.
+    assert t[-1] >= t_seen - runlog.FLUSH_INTERVAL - runner.BLOCK_SECONDS - 1e-3
+    # The salvaged prefix is exactly the same run's first part.
+    ref = runner.run(scenario.load("arm-nfctsm", duration=float(t[-1]) + 0.01), "engine", out_dir=tmp_path / "ref")
+    fresh = runlog.channel_arrays(ref.layout, ref.records, "engine")
+    n = len(t)
+    for topic in ("/state", "/tracking", "/internals"):
+        for f, arr in data.channels[topic].items():
+            assert np.array_equal(arr, fresh[topic][f][:n]), (topic, f)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_close_the_log(tmp_path, sig):
+    path = tmp_path / "stopped.mcap"
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(path)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    t_seen = 0.0
+    while t_seen < 0.3:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        t_seen = float(line)
+    proc.send_signal(sig)
+    proc.communicate(timeout=60)
+    data = read_log(path)  # complete, CRC-checked
+    assert data.metadata["run"]["status"] == "interrupted"
+    assert data.events[-2]["name"] == "interrupted"
+    assert data.metadata["run"]["message_counts"] == data.message_counts
+
+
+def test_interrupted_cli_run_exits_130(tmp_path):
+    proc = subprocess.Popen([sys.executable, "-m", "harness", "run", "arm-nfctsm", "--out", str(tmp_path), "--json"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert json.loads(out)["status"] == "interrupted"
+
+
+def test_failed_run_still_leaves_a_readable_log(tmp_path):
+    sc = scenario.load("arm-computed-torque", ["controller.kp=1e8", "controller.kd=1e5", "simulation.timestep=1e-3"], 1.0)
+    r = runner.run(sc, "engine", out_dir=tmp_path)
+    assert r.status == "diverged"
+    data = read_log(r.log)
+    assert data.metadata["run"]["status"] == "diverged"
+    assert any(e["name"] == "divergence" for e in data.events)
+    assert len(data.channels["/state"]["t"]) == len(r.records) > 0
+
+
+def test_summary_of_partial_log_says_unfinished(tmp_path):
+    path = tmp_path / "x.mcap"
+    proc = subprocess.Popen([sys.executable, "-c", CHILD, str(path)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    while True:
+        line = proc.stdout.readline()
+        if not line or float(line) > 0.8:
+            break
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    out = tmp_path / "s.mcap"
+    recover(Path(str(path) + ".partial"), out)
+    assert replay.summary(out)["status"].startswith("unfinished")
