@@ -31,8 +31,9 @@ class Claim:
     """The paper's statement (paraphrased closely; section 4 of the paper)."""
     metric: str
     rule: str
-    test: Callable[[Callable[[str], dict]], tuple[bool, str]]
-    """Given ``get(run_name) -> metrics`` for one (case, backend), returns (holds, values shown)."""
+    test: Callable[[Callable[[str], dict], tuple], tuple[bool, str]]
+    """Given ``get(run_name) -> metrics`` for one (case, backend) and the T_f values run,
+    returns (holds, values shown)."""
 
 
 def _fmt(x) -> str:
@@ -53,31 +54,37 @@ def _settle(m) -> float:
     return math.inf if any(x is None for x in s) else max(s)
 
 
-def _constraint_all_tf(get):
-    vals = {tf: sum(get(f"p1-tf{tf}")["constraint"]["violations"]) for tf in TF_VALUES}
+def _constraint_all_tf(get, tfs):
+    vals = {tf: sum(get(f"p1-tf{tf:g}")["constraint"]["violations"]) for tf in tfs}
     return all(v == 0 for v in vals.values()), ", ".join(f"T_f={tf}: {v} violations" for tf, v in vals.items())
 
 
-def _effort_vs_tf(get):
-    e = [get(f"p1-tf{tf}")["control_energy"] for tf in TF_VALUES]
-    ok = all(a > b for a, b in zip(e, e[1:]))
-    return ok, ", ".join(f"T_f={tf}: {x:.4g}" for tf, x in zip(TF_VALUES, e))
+# A smaller T_f must cost measurably more: more than 1 % from each T_f to the next larger
+# one. Differences below that are of the order of what the solver tolerance and the sampled
+# controller change between backends (see the agreement table), so they prove nothing.
+EFFORT_MARGIN = 0.01
+# The NFCTSM input starts with a sub-millisecond spike of ~1e5–1e6 N m (equations note, §5)
+# that dominates ∫‖u‖² dt; effort "after the transient" integrates from this time on.
+TRANSIENT = 0.05
 
 
-def _peak_vs_tf(get):
-    e = [get(f"p1-tf{tf}")["peak_abs_u"] for tf in TF_VALUES]
-    ok = all(a > b for a, b in zip(e, e[1:]))
-    return ok, ", ".join(f"T_f={tf}: {x:.4g}" for tf, x in zip(TF_VALUES, e))
+def _decreasing(metric: str):
+    def test(get, tfs):
+        e = [get(f"p1-tf{tf:g}")[metric] for tf in tfs]
+        ok = all(a > b * (1 + EFFORT_MARGIN) for a, b in zip(e, e[1:]))
+        return ok, ", ".join(f"T_f={tf:g}: {x:.5g}" for tf, x in zip(tfs, e))
+
+    return test
 
 
-def _xi_increasing(get):
+def _xi_increasing(get, tfs):
     m = get("p1-tf1")
     return m["xi_monotone"] and m["xi_min_after_start"] > 0, \
         f"xi1 nondecreasing: {m['xi_monotone']}, min xi1 after t=0: {m['xi_min_after_start']:.3g}"
 
 
 def _compare(metric, label, better=lambda a, b: a < b, runs=("p2-nfctsm", "p2-blr2018", "p2-bir2021")):
-    def test(get):
+    def test(get, tfs):
         vals = [metric(get(r)) for r in runs]
         ok = all(better(vals[0], v) for v in vals[1:])
         return ok, ", ".join(f"{r.split('-', 1)[1]}: {_fmt(v)}" for r, v in zip(runs, vals))
@@ -85,7 +92,7 @@ def _compare(metric, label, better=lambda a, b: a < b, runs=("p2-nfctsm", "p2-bl
     return test
 
 
-def _car_constraint(get):
+def _car_constraint(get, tfs):
     n = sum(get("p3-nfctsm")["constraint"]["violations"])
     blr = get("p3-blr2018")
     inside = blr["status"] == "completed" and blr["law_min_margin"] > 0
@@ -93,19 +100,17 @@ def _car_constraint(get):
                                f"(min gain margin {blr['law_min_margin']:.3g})")
 
 
-def _car_berger_no_zero(get):
+def _car_berger_no_zero(get, tfs):
     f = _max(get("p3-blr2018")["final_abs_error"])
     rho_T = get("p3-nfctsm")["rho_T"]
     return f > rho_T, f"Berger (5) final |e| {f:.3g} vs rho_T {rho_T:g}"
 
 
-def _car_nfctsm_zero(get):
+def _car_nfctsm_zero(get, tfs):
     f = _max(get("p3-nfctsm")["final_abs_error"])
     rho_T = get("p3-nfctsm")["rho_T"]
     return f <= rho_T, f"NFCTSM final |e| {f:.3g} vs rho_T {rho_T:g}"
 
-
-TF_VALUES = (0.5, 1, 2, 3)  # full run; --quick uses the first two (stated in the report)
 
 CLAIMS = (
     Claim("P1-constraint", "Part 1",
@@ -114,10 +119,15 @@ CLAIMS = (
           "0 violations for every T_f", _constraint_all_tf),
     Claim("P1-effort-energy", "Part 1",
           "The smaller the convergence time T_f, the larger the control effort required.",
-          "control energy ∫‖u‖² dt", "strictly decreasing as T_f increases", _effort_vs_tf),
+          "control energy ∫‖u‖² dt over the run", "more than 1 % larger for each smaller T_f",
+          _decreasing("control_energy")),
+    Claim("P1-effort-energy-late", "Part 1",
+          "The smaller the convergence time T_f, the larger the control effort required (after the start spike).",
+          f"∫‖u‖² dt from t = {TRANSIENT:g} s (1 kHz log)", "more than 1 % larger for each smaller T_f",
+          _decreasing("control_energy_late")),
     Claim("P1-effort-peak", "Part 1",
           "The smaller the convergence time T_f, the larger the control effort required (peak input).",
-          "peak |u|", "strictly decreasing as T_f increases", _peak_vs_tf),
+          "peak |u|", "more than 1 % larger for each smaller T_f", _decreasing("peak_abs_u")),
     Claim("P1-xi", "Part 1",
           "ξ1 is positive and increasing (the integral of a positive function).",
           "ξ1(t) over the run", "ξ1 nondecreasing and > 0 after t = 0", _xi_increasing),
@@ -133,6 +143,10 @@ CLAIMS = (
           "Despite the better performance, the proposed approach requires less control energy.",
           "control energy ∫‖u‖² dt", "NFCTSM below both funnel laws",
           _compare(lambda m: m["control_energy"], "energy")),
+    Claim("P2-energy-late", "Part 2",
+          "The proposed approach requires less control energy (after the start spike).",
+          f"∫‖u‖² dt from t = {TRANSIENT:g} s (1 kHz log)", "NFCTSM below both funnel laws",
+          _compare(lambda m: m["control_energy_late"], "energy")),
     Claim("P2-no-oscillation", "Part 2",
           "The error under the proposed control shows no oscillation in the transient or steady state.",
           "steady-state error envelope: max |e| over the last 10 % of the horizon, relative to ρ_T",
@@ -153,6 +167,10 @@ CLAIMS = (
           "Although the proposed control performs better, it requires less control energy than Berger's (5).",
           "control energy ∫‖u‖² dt", "NFCTSM below Berger (5)",
           _compare(lambda m: m["control_energy"], "energy", runs=("p3-nfctsm", "p3-blr2018"))),
+    Claim("P3-energy-late", "Part 3",
+          "The proposed control requires less control energy than Berger's (5) (after the start spike).",
+          f"∫‖u‖² dt from t = {TRANSIENT:g} s (1 kHz log)", "NFCTSM below Berger (5)",
+          _compare(lambda m: m["control_energy_late"], "energy", runs=("p3-nfctsm", "p3-blr2018"))),
 )
 
 
@@ -165,8 +183,12 @@ class Verdict:
     """(case, backend) -> (holds, values) or (None, error message) when a run is missing."""
 
 
-def evaluate(claim: Claim, metrics: dict) -> Verdict:
-    """``metrics[(case, backend)][run_name]`` -> metrics dict. Missing runs count as not measured."""
+def evaluate(claim: Claim, metrics: dict, tf_values=(0.5, 1, 2, 3)) -> Verdict:
+    """``metrics[(case, backend)][run_name]`` -> metrics dict. Missing runs count as not measured.
+
+    ``tf_values``: the T_f values Part 1 ran (``harness reproduce``: 0.5, 1, 2, 3 s; --quick
+    0.5 and 1 s).
+    """
     outcomes = {}
     for case in CASES:
         for backend in BACKENDS:
@@ -178,7 +200,7 @@ def evaluate(claim: Claim, metrics: dict) -> Verdict:
                 return table[name]
 
             try:
-                outcomes[(case, backend)] = claim.test(get)
+                outcomes[(case, backend)] = claim.test(get, tuple(tf_values))
             except KeyError as exc:
                 outcomes[(case, backend)] = (None, f"run {exc.args[0]} missing")
     measured = {k: v for k, v in outcomes.items() if v[0] is not None}

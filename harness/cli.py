@@ -87,6 +87,17 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=cmd_replay)
 
+    rr = sub.add_parser("reproduce", help="re-run the paper's Parts 1-3 and write the report",
+                        description="Run the paper's three simulation parts on the analytic, engine-ode and "
+                                    "engine backends, log every run, redraw the figures and write report.md and "
+                                    "report.html with a verdict per claim.")
+    rr.add_argument("--quick", action="store_true", help="2 s horizons, T_f in {0.5, 1}, coarser tolerances")
+    rr.add_argument("--out", metavar="DIR", default="logs/reproduce", help="output folder (default: logs/reproduce)")
+    rr.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                    help="worker processes (default: min(2, CPUs))")
+    rr.add_argument("--json", action="store_true", help="print the report data as JSON")
+    rr.set_defaults(func=cmd_reproduce)
+
     rc = sub.add_parser("recover", help="salvage a truncated or unfinished log into a valid MCAP")
     rc.add_argument("input", help="damaged or .partial log")
     rc.add_argument("output", help="where to write the salvaged MCAP")
@@ -139,6 +150,29 @@ def cmd_replay(args) -> int:
             worst = max((d["max_abs_diff"] for d in fields.values()), default=0.0)
             print(f"    {topic}: largest difference {worst:.3g}")
     return rc
+
+
+def cmd_reproduce(args) -> int:
+    from pathlib import Path
+
+    from harness import reproduce
+
+    update, done = _progress_printer()
+    try:
+        data = reproduce.reproduce(Path(args.out), quick=args.quick, workers=args.workers, progress=update)
+    finally:
+        done()
+    failed = [r for r in data["runs"] if r["status"] == "error"]
+    if args.json:
+        print(json.dumps(data, indent=2, default=_json_default))
+    else:
+        print(f"reproduction ({'quick' if args.quick else 'full'}): {len(data['runs'])} runs in "
+              f"{data['wall_time']:.0f} s, report {Path(args.out) / 'report.md'} and report.html")
+        for v in data["verdicts"]:
+            print(f"  {v['id']:<26} {v['verdict']}")
+        for r in failed:
+            print(f"  could not run {r['spec']['key']} {r['spec']['case']} {r['spec']['backend']}: {r['message']}")
+    return 1 if failed else 0
 
 
 def cmd_recover(args) -> int:

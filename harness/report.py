@@ -1,0 +1,356 @@
+"""The reproduction's figures (from the logs) and its report (``report.md``, ``report.html``)."""
+
+from __future__ import annotations
+
+import base64
+import datetime
+import functools
+import html
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from harness.mcaplog import read_log  # noqa: E402
+
+COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
+E_LINTHRESH = 1e-3   # symmetric-log error axes: linear within ±1e-3, log beyond
+U_LINTHRESH = 10.0   # symmetric-log input axes: linear within ±10 N m (N)
+
+
+@functools.lru_cache(maxsize=256)
+def _load(path: str) -> dict:
+    return read_log(path, channels=["/tracking", "/control", "/internals"]).channels
+
+
+def _runs_by(data: dict) -> dict:
+    by = {}
+    for r in data["runs"]:
+        s = r["spec"]
+        by[(s["key"], s["case"], s["backend"])] = r
+    by.update({(alias, c, b): by[(src, c, b)] for (src_key, c, b) in list(by)
+               for alias, src in (("p2-nfctsm", "p1-tf1"), ("dev-corrected", "p1-tf1")) if src_key == src})
+    return by
+
+
+def _series(by, key, case, backend, what, index):
+    r = by.get((key, case, backend))
+    if r is None or not r["log"]:
+        return None
+    ch = _load(r["log"])
+    topic, field = {"e": ("/tracking", "e"), "u": ("/control", "u"), "xi": ("/internals", "xi"),
+                    "rho": ("/tracking", "rho"), "psi": ("/internals", "psi")}[what]
+    if field not in ch[topic]:
+        return None
+    return ch[topic]["t"], ch[topic][field][:, index]
+
+
+FIGURES = [
+    # (file, paper figure, part, keys with labels, quantity, index, y label)
+    ("fig02_part1_e1.png", "Figure 2", "Part 1", "tf", "e", 0, "e1 = q1 − q1d [rad]"),
+    ("fig03_part1_e2.png", "Figure 3", "Part 1", "tf", "e", 1, "e2 = q2 − q2d [rad]"),
+    ("fig04_part1_u1.png", "Figure 4", "Part 1", "tf", "u", 0, "u1 [N m]"),
+    ("fig05_part1_u2.png", "Figure 5", "Part 1", "tf", "u", 1, "u2 [N m]"),
+    ("fig06_part1_xi1.png", "Figure 6", "Part 1", "tf", "xi", 0, "ξ1"),
+    ("fig07_part2_e1.png", "Figure 7", "Part 2", "p2", "e", 0, "e1 [rad]"),
+    ("fig08_part2_e2.png", "Figure 8", "Part 2", "p2", "e", 1, "e2 [rad]"),
+    ("fig09_part2_u1.png", "Figure 9", "Part 2", "p2", "u", 0, "u1 [N m]"),
+    ("fig10_part2_u2.png", "Figure 10", "Part 2", "p2", "u", 1, "u2 [N m]"),
+    ("fig11_part2_xi1.png", "Figure 11", "Part 2", "p2xi", "xi", 0, "ξ1"),
+    ("fig13_part3_e.png", "Figure 13", "Part 3", "p3", "e", 0, "e = y − y_ref [m]"),
+    ("fig14_part3_u.png", "Figure 14", "Part 3", "p3", "u", 0, "u [N]"),
+    ("fig15_part3_xi.png", "Figure 15", "Part 3", "p3xi", "xi", 0, "ξ"),
+    ("dev_variants_e1.png", "Deviation", "Deviations", "dev", "e", 0, "e1 [rad]"),
+]
+
+
+def _keys(group: str, tf_values) -> list[tuple[str, str]]:
+    return {
+        "tf": [(f"p1-tf{tf:g}", f"T_f = {tf:g} s") for tf in tf_values],
+        "p2": [("p2-nfctsm", "NFCTSM (T_f = 1 s)"), ("p2-blr2018", "Berger (5) = BLR 2018"),
+               ("p2-bir2021", "Berger (20) = BIR 2021")],
+        "p2xi": [("p2-nfctsm", "NFCTSM (T_f = 1 s)")],
+        "p3": [("p3-nfctsm", "NFCTSM"), ("p3-blr2018", "Berger (5) = BLR 2018")],
+        "p3xi": [("p3-nfctsm", "NFCTSM")],
+        "dev": [("dev-corrected", "corrected"), ("dev-as_printed", "as printed")],
+    }[group]
+
+
+def figures(data: dict, out_dir: Path) -> list[dict]:
+    """Draws every figure from the runs' logs; returns [{file, figure, part, caption}]."""
+    by = _runs_by(data)
+    tf_values = data["config"]["tf"]
+    out = []
+    for fname, fig_id, part, group, what, idx, ylabel in FIGURES:
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
+        for ax, case in zip(axes, ("nominal", "disturbed")):
+            for k, (key, label) in enumerate(_keys(group, tf_values)):
+                color = COLORS[k % len(COLORS)]
+                s = _series(by, key, case, "analytic", what, idx)
+                if s is not None:
+                    ax.plot(s[0], s[1], color=color, lw=1.3, label=f"{label} (analytic)")
+                s = _series(by, key, case, "engine", what, idx)
+                if s is not None:
+                    ax.plot(s[0], s[1], color=color, lw=0.9, ls=":", label=f"{label} (engine)")
+                if what == "e":
+                    band = _series(by, key, case, "analytic", "rho", 0)
+                    funnel = _series(by, key, case, "analytic", "psi", 0)
+                    if funnel is not None:
+                        ax.plot(funnel[0], funnel[1], color=color, lw=0.8, ls="-.")
+                        ax.plot(funnel[0], -funnel[1], color=color, lw=0.8, ls="-.",
+                                label=f"±ψ(t) of {label.split(' =')[0]}")
+                    elif band is not None and (group == "tf" or k == 0):
+                        ax.plot(band[0], band[1], color=color if group == "tf" else "k", lw=0.8, ls="--")
+                        ax.plot(band[0], -band[1], color=color if group == "tf" else "k", lw=0.8, ls="--",
+                                label="±ρ(t)" if group != "tf" else f"±ρ(t), T_f = {label.split('= ')[1]}")
+            if what == "e":
+                ax.set_yscale("symlog", linthresh=E_LINTHRESH)
+            elif what == "u":
+                ax.set_yscale("symlog", linthresh=U_LINTHRESH)
+            ax.set_title(f"{fig_id} ({part}), {case}")
+            ax.set_xlabel("t [s]")
+            ax.grid(alpha=0.3)
+        axes[0].set_ylabel(ylabel)
+        handles, labels = axes[0].get_legend_handles_labels()
+        if handles:
+            fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), fontsize=7,
+                       bbox_to_anchor=(0.5, -0.02))
+        fig.tight_layout(rect=(0, 0.12 if len(labels) > 4 else 0.08, 1, 1))
+        path = out_dir / fname
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        scale = {"e": f"symmetric-log axis, linear within ±{E_LINTHRESH:g}",
+                 "u": f"symmetric-log axis, linear within ±{U_LINTHRESH:g}"}.get(what, "linear axis")
+        out.append({"file": fname, "figure": fig_id, "part": part,
+                    "caption": f"{fig_id} ({part}): {ylabel}; solid: analytic (continuous-time reference), "
+                               f"dotted: MuJoCo engine; {scale}. Logged at 1 kHz: the sub-millisecond start "
+                               f"spike of the NFCTSM input shows in peak |u|, not in the curve."})
+    return out
+
+
+# ---------------------------------------------------------------- report text
+
+PAPER_STATED = [
+    ("K1, K2, K3, K4", "diag(2,2), diag(1,1), diag(1,1), diag(5,5)", "as stated"),
+    ("γ1, γ2", "0.9, 0.6", "as stated"),
+    ("p1, p2", "0.1, 0.1", "as stated"),
+    ("ε", "0.002", "as stated"),
+    ("ρ0, ρ_T, κ", "1, 0.01, 0.5", "as stated (arm)"),
+    ("arm: m1, m2, l1, l2, g", "1 kg, 1 kg, 1 m, 1 m, 9.81 m/s²", "as stated; point masses at the tips"),
+    ("arm: q(0), q̇(0), q_d", "0, 0, (sin t, sin 2t)", "as stated"),
+    ("car: y_ref", "cos t", "as stated"),
+]
+CHOSEN = [
+    ("T_f (Part 1)", "values only in the figures", "0.5, 1, 2, 3 s (--quick: 0.5, 1)"),
+    ("T_f (Parts 2, 3)", "not stated", "1 s"),
+    ("horizon", "not stated", "10 s (--quick: 2 s)"),
+    ("θ̂(0), ξ(0)", "not stated", "0, 0"),
+    ("car: m1, m2, k, d, α", "text cut off", "4 kg, 1 kg, 2 N/m, 1 N s/m, π/4 (the literature's values)"),
+    ("car: ρ0", "not stated", "1.99, so that ρ(0) = 2 > |e(0)| = 1"),
+    ("Berger (5), (20)", "reference list missing", "BLR 2018 and BIR 2021 funnel laws (an assumption)"),
+    ("funnel ψ (arm, car)", "not stated", "3 e^(−2t)-shaped to 0.05; 5 e^(−2t) + 0.1"),
+    ("disturbance (arm)", "not stated", "multisine 2 N m (1.3, 3.7 rad/s) + 0.5 N m bias per joint; 0.2 kg tip payload"),
+    ("disturbance (car)", "not stated", "multisine 1 N (0.7, 2.3 rad/s) + 0.2 N bias on the car; masses +10 % / −10 %"),
+    ("engine integrator, timestep", "continuous time", "Euler; 5 µs for NFCTSM and BLR on the arm, 20 µs, 100 µs others"),
+    ("reference solver", "not stated", "Radau, rtol 1e-6, atol 1e-8 (--quick: 1e-5, 1e-7)"),
+    ("divergence guard", "—", "|u| ≤ 1e9"),
+]
+DEVIATIONS = [
+    "Eq. (25): the printed M has a garbled second row; the harness uses the Christoffel-consistent M.",
+    "Eq. (25): the printed C gives the right C q̇ but is not the Christoffel form (Ṁ − 2C not skew); "
+    "harness validate uses it as the skew check's negative control.",
+    "Eq. (11): Ṡ = Λ(Y + τ + τ_d) − K1 S cannot hold; the exact identity is Ṡ = Λ(Y + τ + τ_d) − (K1 + ξ) S "
+    "with Y containing γ1 ξ σ; with the printed Y the identity fails by −ξ x1 (tested).",
+    "Eq. (11): the k2 exponents of Λ and Y are swapped (harmless with K2 = I, as in the paper).",
+    "Eq. (13): \"Λ²‖S‖²\" is read as ‖Λ S‖², the form the stability proof needs.",
+    "Eq. (26): no gravity term; the MJCF has gravity off so that the engine reproduces (26) exactly.",
+]
+
+
+def _fmt(x, nd=3):
+    if x is None:
+        return "—"
+    if isinstance(x, str):
+        return x
+    if isinstance(x, bool):
+        return str(x)
+    if isinstance(x, (list, tuple)):
+        return ", ".join(_fmt(v, nd) for v in x)
+    if isinstance(x, float):
+        if math.isinf(x):
+            return "∞"
+        if x != 0 and (abs(x) < 1e-3 or abs(x) >= 1e5):
+            return f"{x:.{nd}g}"
+        return f"{x:.{nd}g}"
+    return str(x)
+
+
+def _table(header, rows) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    for r in rows:
+        out.append("| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |")
+    return out
+
+
+def markdown(data: dict) -> str:
+    mode = "quick (--quick)" if data["quick"] else "full"
+    cfg = data["config"]
+    lines = [f"# Reproduction of Xuan-Mung & Golestani (2022), Parts 1–3 — {mode}",
+             "",
+             f"Generated {datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by "
+             f"`harness reproduce{' --quick' if data['quick'] else ''}` in {data['wall_time']:.0f} s on "
+             f"{data['workers']} worker process(es). Horizon {cfg['duration']:g} s; Part 1 T_f ∈ "
+             f"{{{', '.join(f'{t:g}' for t in cfg['tf'])}}} s.",
+             ""]
+    if data["quick"]:
+        lines += ["**Quick mode**: shorter horizon, fewer T_f, solver tolerances "
+                  f"rtol {cfg['rtol']:g} / atol {cfg['atol']:g}, control-period bisection on a "
+                  f"{cfg['period_horizon']:g} s horizon. Verdicts on a 2 s horizon are not the paper's 10 s ones.", ""]
+    errors = [r for r in data["runs"] if r["status"] == "error"]
+    if errors:
+        lines += ["**Runs that could not be made:**", ""] + [f"- {r['spec']['key']} {r['spec']['case']} "
+                                                             f"{r['spec']['backend']}: {r['message']}" for r in errors] + [""]
+
+    lines += ["## Claims", "",
+              "Each claim's metric, rule and conditions are fixed in `harness/claims.py` before any run; the "
+              "verdict is computed from the measured metrics below (analytic = continuous-time reference, "
+              "engine = MuJoCo with the sampled controller).", ""]
+    rows = []
+    for v in data["verdicts"]:
+        meas = "<br>".join(f"{k}: {'✔' if o['holds'] else ('✘' if o['holds'] is False else '?')} {o['values']}"
+                           for k, o in v["outcomes"].items())
+        rows.append([v["id"], v["text"], f"{v['metric']}; rule: {v['rule']}", meas, f"**{v['verdict']}**", v["reason"]])
+    lines += _table(["claim", "paper says", "metric and rule", "measured", "verdict", "reason"], rows) + [""]
+
+    lines += ["## Parameters", "", "Stated by the paper:", ""]
+    lines += _table(["parameter", "paper", "here"], PAPER_STATED) + ["", "Left open by the paper, chosen here "
+                                                                      "(equations note, section 3):", ""]
+    lines += _table(["parameter", "paper", "chosen"], CHOSEN) + [""]
+
+    lines += ["## Runs", "", "Every run's log is an MCAP file (open it in Foxglove with `docs/foxglove_layout.json`; "
+              "`harness replay LOG --verify` re-runs it).", ""]
+    rows = []
+    for r in data["runs"]:
+        s, m = r["spec"], r["metrics"] or {}
+        c = m.get("constraint", {})
+        rows.append([s["key"], s["case"], s["backend"], r["status"] + (f" ({r['message']})" if r["message"] else ""),
+                     _fmt(m.get("max_abs_error")), _fmt(m.get("final_abs_error")), _fmt(c.get("violations")),
+                     _fmt(c.get("min_margin")), _fmt(m.get("settling_time")), _fmt(m.get("peak_abs_u")),
+                     _fmt(m.get("control_energy")), _fmt(m.get("total_variation_u")), _fmt(r.get("wall"), 2),
+                     f"`{Path(r['log']).name}`" if r["log"] else "—"])
+    lines += _table(["run", "case", "backend", "status", "max |e|", "final |e|", "ρ violations", "min margin ρ−|e|",
+                     "settling [s]", "peak |u|", "∫‖u‖² dt", "TV(u)", "wall [s]", "log"], rows) + [""]
+
+    lines += ["## Largest stable control period", "",
+              "Engine timestep = control period = h (Euler), controller states advanced by forward Euler over each "
+              "period, whole horizon without divergence or boundary; log-space bisection to 10 % between the "
+              "scenario's own timestep and 1e-2 s (equations note, section 5).", ""]
+    rows = []
+    for p in data["periods"]:
+        if p.get("error"):
+            rows.append([p["scenario"], "—", "—", "—", p["error"]])
+        else:
+            rows.append([p["scenario"], _fmt(p["max_stable_period"]), _fmt(p["min_unstable_period"]),
+                         _fmt(p["duration"]), p.get("note") or f"{p['probes']} probes"])
+    lines += _table(["scenario", "largest stable h [s]", "smallest unstable h [s]", "horizon [s]", "note"], rows) + [""]
+
+    lines += ["## Engine accuracy (open loop, `harness validate`)", "",
+              "Max |q error| at the 10 ms hold boundaries over 1 s against DOP853 (rtol 1e-12) on the same held "
+              "multisine input; order = log-log slope over the points above 100× the reference's error.", ""]
+    for model, acc in (data["accuracy"] or {}).items():
+        integs = list(acc["errors"])
+        rows = []
+        for k, dt in enumerate(acc["ladder"]):
+            rows.append([f"{dt:g}"] + [_fmt(acc["errors"][i][k]["qpos_error"]) for i in integs])
+        rows.append(["order"] + [_fmt(acc["orders"][i]["order"]) for i in integs])
+        lines += [f"**{model}** (reference error estimate {acc['reference_error']:.1e})", ""]
+        lines += _table(["dt [s]"] + integs, rows) + [""]
+        if acc["energy_drift"]:
+            lines += ["Energy drift of the unforced, undamped arm (dt = 1 ms, 10 s, max |ΔE| / max kinetic energy): "
+                      + ", ".join(f"{i} {d['relative']:.2g}" for i, d in acc["energy_drift"].items()), ""]
+
+    lines += ["## Analytic against engine in closed loop", "",
+              "Max |Δe| on the common 1 kHz log grid: engine-ode − analytic isolates the engine's dynamics "
+              "(same solver); engine − analytic adds sampling and integration.", ""]
+    rows = [[a["key"], a["case"], _fmt(a.get("engine-ode", {}).get("max_abs_e_diff")),
+             _fmt(a.get("engine", {}).get("max_abs_e_diff")),
+             _fmt(a.get("engine", {}).get("samples"))] for a in data["agreement"]]
+    lines += _table(["run", "case", "engine-ode vs analytic", "engine vs analytic", "samples"], rows) + [""]
+
+    lines += ["## Deviations found in the paper's equations", ""] + [f"- {d}" for d in DEVIATIONS] + [""]
+    lines += ["Effect, measured (arm, T_f = 1 s, analytic backend): corrected law against the printed one.", ""]
+    by = _runs_by(data)
+    rows = []
+    for case in ("nominal", "disturbed"):
+        for key, name in (("dev-corrected", "corrected"), ("dev-as_printed", "as printed")):
+            r = by.get((key, case, "analytic"))
+            if r and r["metrics"]:
+                m = r["metrics"]
+                rows.append([case, name, r["status"], _fmt(m["max_abs_error"]), _fmt(m["final_abs_error"]),
+                             _fmt(m["constraint"]["violations"]), _fmt(m["peak_abs_u"]), _fmt(m["control_energy"])])
+    lines += _table(["case", "variant", "status", "max |e|", "final |e|", "ρ violations", "peak |u|", "∫‖u‖² dt"],
+                    rows) + [""]
+    lines += ["## Figures", ""]
+    for f in data["figures"]:
+        lines += [f"![{f['figure']}]({f['file']})", "", f"*{f['caption']}*", ""]
+    return "\n".join(lines) + "\n"
+
+
+def write(data: dict, out_dir: Path) -> None:
+    md = markdown(data)
+    (out_dir / "report.md").write_text(md)
+    (out_dir / "report.html").write_text(_html(md, out_dir))
+
+
+def _html(md: str, out_dir: Path) -> str:
+    """A self-contained HTML rendering of the report's markdown subset (figures embedded)."""
+    body = []
+    in_table = False
+    for line in md.splitlines():
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip("|").split(" | ")]
+            if set(line.replace("|", "").strip()) <= {"-"}:
+                continue
+            if not in_table:
+                body.append("<table>")
+                in_table = True
+                body.append("<tr>" + "".join(f"<th>{_inline(c)}</th>" for c in cells) + "</tr>")
+            else:
+                body.append("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in cells) + "</tr>")
+            continue
+        if in_table:
+            body.append("</table>")
+            in_table = False
+        if line.startswith("# "):
+            body.append(f"<h1>{_inline(line[2:])}</h1>")
+        elif line.startswith("## "):
+            body.append(f"<h2>{_inline(line[3:])}</h2>")
+        elif line.startswith("!["):
+            name = line[line.index("(") + 1:line.rindex(")")]
+            img = base64.b64encode((out_dir / name).read_bytes()).decode()
+            body.append(f'<img alt="{html.escape(name)}" src="data:image/png;base64,{img}">')
+        elif line.startswith("- "):
+            body.append(f"<li>{_inline(line[2:])}</li>")
+        elif line.strip():
+            body.append(f"<p>{_inline(line)}</p>")
+    if in_table:
+        body.append("</table>")
+    style = ("body{font-family:sans-serif;max-width:1200px;margin:auto;font-size:14px}"
+             "table{border-collapse:collapse;margin:8px 0}td,th{border:1px solid #ccc;padding:3px 6px;"
+             "vertical-align:top;font-size:12px}th{background:#eee}img{max-width:100%}")
+    return (f"<!doctype html><html><head><meta charset='utf-8'><title>Reproduction report</title>"
+            f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")
+
+
+def _inline(text: str) -> str:
+    import re
+
+    t = html.escape(text).replace("&lt;br&gt;", "<br>")
+    t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
+    t = re.sub(r"`(.+?)`", r"<code>\1</code>", t)
+    t = re.sub(r"(?<!\w)\*(.+?)\*(?!\w)", r"<i>\1</i>", t)
+    return t
