@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup main validate test bench clean
+.PHONY: setup main reproduce validate test bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,8 +14,11 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
-# The main job (README, first section).
-main: validate
+# The main job (README, first section): the paper reproduction, report in logs/reproduce/.
+main: reproduce
+
+reproduce: $(STAMP)
+	$(BIN)/harness reproduce --out logs/reproduce
 
 validate: $(STAMP)
 	$(BIN)/harness validate
@@ -24,8 +27,12 @@ validate: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# Benchmarks: each prints the ratio it targets and the two measurements behind it.
 bench: $(STAMP)
 	$(BIN)/python bench/crosscheck_bench.py
+	$(BIN)/python bench/engine_bench.py
+	$(BIN)/python bench/logging_bench.py
+	$(BIN)/python bench/log_bench.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

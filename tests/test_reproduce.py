@@ -1,0 +1,76 @@
+"""``harness reproduce --quick``: every figure, the report with its claims table, an MCAP per run."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import run_cli
+from harness import claims, reproduce
+from harness.mcaplog import read_summary
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reproduce")
+    proc = run_cli("reproduce", "--quick", "--out", str(out), timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return out, json.loads((out / "report.json").read_text())
+
+
+def test_plan_covers_every_part_on_every_backend():
+    specs = reproduce.plan(quick=True)
+    keys = {(s.key, s.case, s.backend) for s in specs}
+    for key in ("p1-tf0.5", "p1-tf1", "p2-blr2018", "p2-bir2021", "p3-nfctsm", "p3-blr2018", "dev-as_printed"):
+        for case in ("nominal", "disturbed"):
+            for backend in ("analytic", "engine-ode", "engine"):
+                assert (key, case, backend) in keys
+    assert len(reproduce.plan(quick=False)) > len(specs)
+
+
+def test_every_run_made_and_logged(quick):
+    out, data = quick
+    assert len(data["runs"]) == len(reproduce.plan(quick=True))
+    for r in data["runs"]:
+        assert r["status"] != "error", r["message"]
+        s = read_summary(r["log"])
+        assert s["metadata"]["run"]["status"] == r["status"]
+        assert Path(r["log"]).parent == out / "logs"
+
+
+def test_every_figure_and_the_report(quick):
+    out, data = quick
+    names = {f["file"] for f in data["figures"]}
+    for fig in ("fig02", "fig03", "fig04", "fig05", "fig06", "fig07", "fig08", "fig09", "fig10", "fig11",
+                "fig13", "fig14", "fig15"):
+        match = [n for n in names if n.startswith(fig)]
+        assert match and (out / match[0]).stat().st_size > 5000
+    md = (out / "report.md").read_text()
+    html = (out / "report.html").read_text()
+    for section in ("## Claims", "## Parameters", "## Runs", "## Largest stable control period",
+                    "## Engine accuracy", "## Analytic against engine", "## Deviations"):
+        assert section in md
+    assert "data:image/png;base64," in html and "<table>" in html
+    assert html.count("<img") == len(data["figures"])
+
+
+def test_claims_table_is_filled_from_measurements(quick):
+    _, data = quick
+    ids = [v["id"] for v in data["verdicts"]]
+    assert ids == [c.id for c in claims.CLAIMS]
+    for v in data["verdicts"]:
+        assert v["verdict"] in ("held", "did not hold", "held only under a stated condition")
+        assert all(o["holds"] is not None for o in v["outcomes"].values())
+
+
+def test_periods_and_agreement(quick):
+    _, data = quick
+    assert {p["scenario"] for p in data["periods"]} == set(reproduce.PERIOD_SCENARIOS)
+    for p in data["periods"]:
+        assert p["error"] is None
+        if p["min_unstable_period"] is not None:
+            assert p["max_stable_period"] < p["min_unstable_period"] <= 1.1 * p["max_stable_period"] * 1.0001
+    rows = {(a["key"], a["case"]): a for a in data["agreement"]}
+    # engine-ode and analytic differ only by the plant's dynamics (agree to rounding) and the
+    # solver's step choices: far below the tracking errors the claims compare.
+    assert rows[("p2-blr2018", "nominal")]["engine-ode"]["max_abs_e_diff"] < 1e-4
