@@ -52,6 +52,8 @@ class AccuracyResult:
     """Estimated error of the reference: |rtol 1e-12 solution − rtol 1e-10 solution|."""
     energy_drift: dict
     """integrator -> {"max_abs_drift": J, "relative": drift / max kinetic energy} (undamped arm)."""
+    notes: list = dataclasses.field(default_factory=list)
+    """Departures from the expected orders and integrators that coincide, with their reason."""
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -172,6 +174,36 @@ def study(plant: Plant, seed: int = 0, ladder=LADDER, integrators=tuple(INTEGRAT
     drift = {}
     if plant.module.DRIFT_QPOS0 is not None:
         drift = {integ: energy_drift(plant, integ) for integ in integrators}
-    return AccuracyResult(model=plant.name, hold=HOLD, duration=duration, ladder=tuple(ladder),
-                          errors=errors, orders=orders, reference_error=ref_err,
-                          energy_drift=drift)
+    result = AccuracyResult(model=plant.name, hold=HOLD, duration=duration, ladder=tuple(ladder),
+                            errors=errors, orders=orders, reference_error=ref_err, energy_drift=drift)
+    return dataclasses.replace(result, notes=explain(result, plant))
+
+
+EXPECTED_ORDER = {"Euler": 1.0, "implicit": 1.0, "implicitfast": 1.0, "RK4": 4.0}
+ORDER_SLACK = 0.3  # a 7-point ladder's pre-asymptotic curvature stays well inside this (measured ±0.05)
+
+
+def explain(result: AccuracyResult, plant: Plant) -> list[str]:
+    """Notes on the measured orders: departures and coinciding integrators, with the reason."""
+    notes = []
+    for integ, o in result.orders.items():
+        exp = EXPECTED_ORDER.get(integ)
+        if o["order"] is None:
+            notes.append(f"{integ}: fewer than two errors above the reference's accuracy; no order measured")
+        elif exp is not None and abs(o["order"] - exp) > ORDER_SLACK:
+            notes.append(f"{integ}: observed order {o['order']:.2f}, expected about {exp:g}")
+    names = list(result.errors)
+    damped = bool(np.any(plant.model.dof_damping > 0))
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            ea = np.array([r["qpos_error"] for r in result.errors[a]])
+            eb = np.array([r["qpos_error"] for r in result.errors[b]])
+            if np.all(np.abs(ea - eb) <= 1e-9 * np.maximum(ea, 1e-300)):
+                if damped:
+                    why = ("the only velocity-dependent force is the joint damper, which MuJoCo's Euler already "
+                           "integrates implicitly (eulerdamp) and which is all implicit/implicitfast linearise")
+                else:
+                    why = ("implicitfast drops the Coriolis/centrifugal velocity derivatives, and with no damper "
+                           "nothing else is linearised, so it reduces to semi-implicit Euler")
+                notes.append(f"{a} and {b} give the same errors: {why}")
+    return notes

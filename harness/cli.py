@@ -369,6 +369,8 @@ def _format_report(r) -> str:
             lines.append("    " + f"{dt:>8.0e}" + "".join(f"{_fmt(a.errors[i][k]['qpos_error']):>14}" for i in integs))
         orders = "".join(f"{(_fmt2(a.orders[i]['order'])):>14}" for i in integs)
         lines.append("    " + f"{'order':>8}" + orders)
+        for note in a.notes:
+            lines.append(f"  note: {note}")
         if a.energy_drift:
             drift = ", ".join(f"{i} {d['relative']:.1e}" for i, d in a.energy_drift.items())
             lines.append(f"  energy drift, unforced undamped, dt=1e-3 s over 10 s (max |ΔE| / max kinetic): {drift}")

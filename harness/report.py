@@ -269,6 +269,7 @@ def markdown(data: dict) -> str:
         rows.append(["order"] + [_fmt(acc["orders"][i]["order"]) for i in integs])
         lines += [f"**{model}** (reference error estimate {acc['reference_error']:.1e})", ""]
         lines += _table(["dt [s]"] + integs, rows) + [""]
+        lines += [f"- {n}" for n in acc.get("notes", [])] + ([""] if acc.get("notes") else [])
         if acc["energy_drift"]:
             lines += ["Energy drift of the unforced, undamped arm (dt = 1 ms, 10 s, max |ΔE| / max kinetic energy): "
                       + ", ".join(f"{i} {d['relative']:.2g}" for i, d in acc["energy_drift"].items()), ""]

@@ -54,3 +54,21 @@ def test_observed_order_needs_two_points():
     assert accuracy.observed_order([1e-2, 1e-3], [1e-20, 1e-21], 1e-12) == (None, 0)
     order, n = accuracy.observed_order([1e-2, 1e-3], [1e-2, 1e-3], 0)
     assert n == 2 and order == pytest.approx(1.0)
+
+
+def test_coinciding_integrators_are_explained_and_eulerdamp_is_why():
+    """On the car Euler = implicit because Euler treats the damper implicitly; disabling that splits them."""
+    import mujoco
+
+    car = load_plant("mass_on_car")
+    res = accuracy.study(car, ladder=LADDER, duration=0.3, integrators=("Euler", "implicit"))
+    assert any("Euler and implicit" in n for n in res.notes)
+    car.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
+    try:
+        res2 = accuracy.study(car, ladder=LADDER, duration=0.3, integrators=("Euler", "implicit"))
+    finally:
+        car.model.opt.disableflags &= ~int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
+    assert not any("Euler and implicit" in n for n in res2.notes)
+    e = [r["qpos_error"] for r in res2.errors["Euler"]]
+    i = [r["qpos_error"] for r in res2.errors["implicit"]]
+    assert max(abs(a - b) / b for a, b in zip(e, i)) > 1e-3
