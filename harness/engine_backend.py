@@ -29,8 +29,13 @@ STATUS_TEXT = {BOUNDARY: "boundary", NONFINITE: "non-finite state or input", GUA
 @njit(cache=True, error_model="numpy", nogil=True)
 def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
               model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
-              h, K, n_steps, step0, log_every, t_final, rho_T, z, u, u_prev, per, glob, logbuf, cols, out):
+              h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
+              out):
     """Advances up to n_steps physics steps. out[0] status, out[1] steps done, out[2] rows.
+
+    Metrics and logged errors use the true output of the simulated plant; the controller sees
+    the measured one. They differ only with sensor noise or an output map changed by the
+    mismatch (``true_out``: then the true output is evaluated with ``tpar``).
 
     cols: int array of column starts [q, qvel, yd, yd1, yd2, y, ydot, e, edot, rho, margin,
     u, dist, z, sig, law_margin, residual] (see harness.layout).
@@ -58,6 +63,10 @@ def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_app
     g = np.empty(nv)
     p = np.empty(nv)
     e = np.empty(ny)
+    yt = np.empty(ny)
+    ydt = np.empty(ny)
+    ft = np.empty(ny)
+    binvt = np.empty((u.shape[0], ny))
     rows = 0
     status = OK
     k = 0
@@ -88,8 +97,14 @@ def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_app
                 status = NONFINITE
             if status != OK:
                 break
+            if true_out:
+                cl.plant_output(model_id, tpar, d_qpos, d_qvel, yt, ydt, ft, binvt)
+            else:
+                for i in range(ny):
+                    yt[i] = y[i]
+                    ydt[i] = ydot[i]
             for i in range(ny):
-                e[i] = y[i] - yd[i]
+                e[i] = yt[i] - yd[i]
             cl.metrics_update(per, glob, t, K * h, e, band, rho_T, u, u_prev, t_final)
             for a in range(u.shape[0]):
                 d_ctrl[a] = u[a]
@@ -111,11 +126,11 @@ def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_app
                     row[cols[2] + i] = yd[i]
                     row[cols[3] + i] = yd1[i]
                     row[cols[4] + i] = yd2[i]
-                    row[cols[5] + i] = y[i]
-                    row[cols[6] + i] = ydot[i]
-                    row[cols[7] + i] = y[i] - yd[i]
-                    row[cols[8] + i] = ydot[i] - yd1[i]
-                    row[cols[10] + i] = band - abs(y[i] - yd[i])
+                    row[cols[5] + i] = yt[i]
+                    row[cols[6] + i] = ydt[i]
+                    row[cols[7] + i] = e[i]
+                    row[cols[8] + i] = ydt[i] - yd1[i]
+                    row[cols[10] + i] = band - abs(e[i])
                 row[cols[9]] = band
                 for a in range(u.shape[0]):
                     row[cols[11] + a] = u[a]

@@ -138,7 +138,6 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
         raise InputError(f"unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
     nominal, true = plants(sc, mjcf_xml, nominal_xml)
     layout = layout_for(sc, true)
-    ny = sc.ny
     y0 = _initial_error(sc, nominal)
     check_start(sc, nominal)  # before any step, and before a log claims anything
     sink = None
@@ -162,11 +161,27 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
             sink.abort()
         raise
     wall = time.perf_counter() - t0
+    result = assemble(sc, backend, layout, out, wall, y0)
+    if sink is not None:
+        result.log = str(sink.finish(result))
+    return result
+
+
+def assemble(sc: Scenario, backend: str, layout: Layout, out: tuple, wall: float, y0: list) -> RunResult:
+    """The RunResult of a backend's output (metrics, final state, events); no log path yet.
+
+    Args:
+      out: (status, message, t_end [s], steps, records (n, layout.width), per-output metric
+        accumulator (ny, N_PER_OUTPUT), global accumulator (N_GLOBAL,), final state
+        [q, q̇, z] (2 nv + nz,)), as the backends return it.
+      wall: wall time of the run [s]; y0: the initial output error (ny,).
+    """
     status, message, t_end, steps, rows, per, glob, state = out
+    nv = layout.nv
     metrics = finalize_metrics(per, glob, t_end, sc, wall, steps, backend)
     metrics["initial_error"] = y0
-    nz_names = sc.law.state_names(ny)
-    final, k = {"q": state[:true.nv].tolist(), "qvel": state[true.nv:2 * true.nv].tolist()}, 2 * true.nv
+    nz_names = sc.law.state_names(sc.ny)
+    final, k = {"q": state[:nv].tolist(), "qvel": state[nv:2 * nv].tolist()}, 2 * nv
     for name, w in nz_names.items():
         final[name] = state[k:k + w].tolist()
         k += w
@@ -179,10 +194,7 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
                        "name": {"boundary": "funnel_boundary" if sc.law.NAME != "nfctsm" else "constraint_boundary",
                                 "diverged": "divergence", "interrupted": "interrupted"}[status], "message": message})
     events.append({"t": t_end, "level": "INFO", "name": "end", "message": f"status {status}"})
-    result = RunResult(sc.name, backend, status, message, t_end, steps, wall, metrics, final, layout, rows, events)
-    if sink is not None:
-        result.log = str(sink.finish(result))
-    return result
+    return RunResult(sc.name, backend, status, message, t_end, steps, wall, metrics, final, layout, rows, events)
 
 
 def _initial_error(sc: Scenario, plant: Plant) -> list:
@@ -220,6 +232,38 @@ def check_start(sc: Scenario, plant: Plant) -> None:
                                f"(gain denominator {margin:.3g} <= 0 at t = 0; widen psi0)")
 
 
+def engine_columns(layout: Layout) -> np.ndarray:
+    """Column starts the compiled engine loops write rows with (see ``engine_backend.run_block``)."""
+    cols = layout.columns()
+    return np.array([cols[n].start for n in ("q", "qvel", "yd", "yd_dot", "yd_ddot", "y", "y_dot", "e",
+                                               "e_dot", "rho", "margin", "u", "disturbance", "z", "sig",
+                                               "law_margin", "residual")], dtype=np.int64)
+
+
+def engine_block(sc: Scenario) -> tuple[int, int, int]:
+    """(steps per compiled block, control ticks per log row, rows a block can hold) of the engine loop."""
+    h, K = sc.timestep, sc.steps_per_control
+    log_every = max(1, int(round((1.0 / sc.log_rate_hz) / sc.control_period)))
+    block = max(K, int(round(BLOCK_SECONDS / h)) // K * K)
+    return block, log_every, block // (K * log_every) + 2
+
+
+def engine_stop(sc: Scenario, code: int, t: float, warnings) -> tuple[str, str]:
+    """(status, message) of an engine loop that stopped with ``code`` at time t [s].
+
+    Args:
+      warnings: MuJoCo's warning counters (mjNWARN,), named in the message of a warning stop.
+    """
+    if code == eb.BOUNDARY:
+        return "boundary", f"{sc.law.NAME}: gain denominator reached zero at t = {t:.6g} s"
+    if code == eb.WARNING:
+        from harness.engine import WARNING_NAMES
+
+        names = [WARNING_NAMES[i] for i, v in enumerate(warnings) if v]
+        return "diverged", f"MuJoCo warning {', '.join(names)} at t = {t:.6g} s: the engine reset its state"
+    return "diverged", f"{eb.STATUS_TEXT[code]} at t = {t:.6g} s"
+
+
 def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     model = true.model
     data = mujoco.MjData(model)
@@ -230,18 +274,14 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     h = sc.timestep
     K = sc.steps_per_control
     n_total = int(round(sc.duration / h))
-    log_every = max(1, int(round((1.0 / sc.log_rate_hz) / sc.control_period)))
-    block = max(K, int(round(BLOCK_SECONDS / h)) // K * K)
+    block, log_every, rows_per_block = engine_block(sc)
     cols = layout.columns()
-    col_starts = np.array([cols[n].start for n in ("q", "qvel", "yd", "yd_dot", "yd_ddot", "y", "y_dot", "e",
-                                                     "e_dot", "rho", "margin", "u", "disturbance", "z", "sig",
-                                                     "law_margin", "residual")], dtype=np.int64)
+    col_starts = engine_columns(layout)
     per, glob = cl.new_metrics(ny)
     z = sc.law.initial_state(ny).astype(float)
     u = np.zeros(nu)
     u_prev = np.zeros(nu)
     out = np.zeros(3, dtype=np.int64)
-    rows_per_block = block // (K * log_every) + 2
     args_fixed = (capi.MJ_STEP, capi.MJ_FORWARD, capi.address(model), capi.address(data), data.qpos, data.qvel,
                   data.qacc, data.ctrl, data.qfrc_applied, data.qfrc_actuator, d_time, data.warning.number,
                   cl.MODEL_IDS[sc.model], nominal.params.as_array(), true.params.as_array(), sc.law.LAW_ID,
@@ -249,10 +289,11 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
                   sc.forces.steps, sc.forces.tones, sc.u_guard, h, K)
     blocks, step, status, message = [], 0, "completed", ""
     t_final = 0.9 * sc.duration
+    true_out = _true_output_differs(sc, nominal, true)
     while step < n_total:
         n = min(block, n_total - step)
         buf = np.empty((rows_per_block, layout.width))
-        eb.run_block(*args_fixed, n, step, log_every, t_final, _rho_T(sc), z, u, u_prev, per, glob, buf,
+        eb.run_block(*args_fixed, n, step, log_every, t_final, _rho_T(sc), true_out, z, u, u_prev, per, glob, buf,
                      col_starts, out)
         code, done, rows = int(out[0]), int(out[1]), int(out[2])
         blocks.append(buf[:rows])
@@ -260,14 +301,7 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
             sink.rows(buf[:rows])
         step += done
         if code != eb.OK:
-            status = "boundary" if code == eb.BOUNDARY else "diverged"
-            message = (f"{eb.STATUS_TEXT[code]} at t = {step * h:.6g} s" if code != eb.BOUNDARY else
-                       f"{sc.law.NAME}: gain denominator reached zero at t = {step * h:.6g} s")
-            if code == eb.WARNING:
-                from harness.engine import WARNING_NAMES
-
-                names = [WARNING_NAMES[i] for i, v in enumerate(data.warning.number) if v]
-                message = f"MuJoCo warning {', '.join(names)} at t = {step * h:.6g} s: the engine reset its state"
+            status, message = engine_stop(sc, code, step * h, data.warning.number)
             break
         if progress:
             progress(step * h / sc.duration)
@@ -281,6 +315,20 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
         state = np.concatenate([last[cols["q"]], last[cols["qvel"]], z])
     records = np.concatenate(blocks) if blocks else np.empty((0, layout.width))
     return status, message, step * h, step, records, per, glob, state
+
+
+def _true_output_differs(sc, nominal, true) -> bool:
+    """Whether the measured output can differ from the true one (sensor noise, or the output
+    map of the simulated plant differs from the controller's: e.g. a changed ramp angle)."""
+    if sc.noise.shape[0]:
+        return True
+    probe = np.array([0.3, -0.2])
+    outs = []
+    for plant in (nominal, true):
+        y, yd_, f, binv = np.empty(sc.ny), np.empty(sc.ny), np.empty(sc.ny), np.empty((true.model.nu, sc.ny))
+        plant.module.output_kernel(plant.params.as_array(), probe, probe, y, yd_, f, binv)
+        outs.append(np.concatenate([y, yd_]))
+    return not np.array_equal(outs[0], outs[1])
 
 
 def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
@@ -416,7 +464,8 @@ def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev,
         tk, x = ts[k], xs[k]
         margin = ob.rhs(kind, tk, x, dX, *fixed, u, sg)
         cl.reference_eval(sc.reference, tk, yd, yd1, yd2)
-        cl.plant_output(cl.MODEL_IDS[sc.model], fixed[9], x[:nv], x[nv:2 * nv], y, ydot, f, binv)
+        # The true output of the simulated plant (the law saw the measured one).
+        cl.plant_output(cl.MODEL_IDS[sc.model], fixed[10], x[:nv], x[nv:2 * nv], y, ydot, f, binv)
         band = sg[-1]
         e = y - yd
         if margin > 0:

@@ -116,3 +116,13 @@ def test_logging_does_not_change_the_trajectory():
     a = runner.run(sc, "engine")
     b = runner.run(dataclasses.replace(sc, log_rate_hz=10.0), "engine")
     assert np.array_equal(a.final_state["q"], b.final_state["q"])
+
+
+def test_metrics_use_the_true_output_not_the_noisy_measurement():
+    noisy = scenario.load("arm-computed-torque", ["disturbance.sensor_noise.q_std=0.01",
+                                                  "disturbance.sensor_noise.seed=2"], 0.5)
+    for backend in ("engine", "analytic"):
+        r = runner.run(noisy, backend)
+        # Logged e is y − y_d of the true state: y equals q exactly for the arm.
+        assert np.array_equal(r.column("y"), r.column("q")), backend
+        np.testing.assert_allclose(r.column("e"), r.column("q") - r.column("yd"), rtol=0, atol=1e-15)
