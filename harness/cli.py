@@ -255,11 +255,17 @@ def cmd_run(args) -> int:
         res = periods.find_max_period(sc, *args.period_bounds)
         if args.json:
             print(json.dumps(res, indent=2, default=_json_default))
+        elif res["max_stable_period"] is None:
+            print(f"{sc.name}: unstable already at the lower bound {res['min_unstable_period']:.3g} s "
+                  f"(integrator {res['integrator']}, horizon {res['duration']:g} s); lower --period-bounds")
+        elif res["min_unstable_period"] is None:
+            print(f"{sc.name}: stable up to the upper bound {res['max_stable_period']:.3g} s "
+                  f"(integrator {res['integrator']}, horizon {res['duration']:g} s); raise --period-bounds")
         else:
             print(f"{sc.name}: largest stable control period {res['max_stable_period']:.3g} s "
                   f"(first unstable {res['min_unstable_period']:.3g} s, {res['probes']} probes, "
                   f"integrator {res['integrator']}, horizon {res['duration']:g} s)")
-        return 0
+        return 0 if res["max_stable_period"] is not None else 1
     update, done = _progress_printer()
     try:
         result = runner.run(sc, args.backend, progress=update, out_dir=args.out)

@@ -72,3 +72,11 @@ def test_find_max_period_bisects():
     lo, hi = out["max_stable_period"], out["min_unstable_period"]
     assert 1e-6 <= lo < hi <= 1e-3 and hi / lo <= 1.1
     assert all(p["stable"] == (p["period"] <= lo) for p in out["history"])
+
+
+def test_find_max_period_reports_bounds_that_do_not_bracket():
+    proc = run_cli("run", "car-computed-torque", "--duration", "0.02", "--find-max-period",
+                   "--period-bounds", "1e-5", "1e-4")
+    assert proc.returncode == 0 and "stable up to the upper bound" in proc.stdout
+    proc = run_cli("run", "arm-nfctsm", "--duration", "0.02", "--find-max-period", "--period-bounds", "1e-3", "1e-2")
+    assert proc.returncode == 1 and "unstable already at the lower bound" in proc.stdout
