@@ -13,41 +13,16 @@ Exponential funnel of the funnel-control literature (Berger et al.), with ψ0 = 
 
     ψ(t) = (ψ0 − ψ∞) e^(−a t) + ψ∞,    funnel function φ = 1/ψ.
 
-Note the two conventions: the paper's ρ0 is ρ(0) − ρ_T, the funnel's ψ0 is ψ(0).
+Note the two conventions: the paper's ρ0 is ρ(0) − ρ_T, the funnel's ψ0 is ψ(0). Their
+parameters are validated where the laws carry them: ``controllers/band.py`` (ρ) and
+``controllers/funnel.py`` (ψ).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 from numba import njit
-
-from controllers.base import check_range, positive
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class Performance:
-    """Prescribed performance ρ(t), paper eq. (5). Defaults: the paper's Parts 1–2."""
-
-    rho0: float = 1.0
-    """ρ(0) − ρ_T [output unit], > 0."""
-    rho_T: float = 0.01
-    """Steady-state bound ρ_T [output unit], > 0."""
-    kappa: float = 0.5
-    """Exponent κ ∈ (0, 1) (a ratio of an odd to an even integer in the paper)."""
-    Tf: float = 1.0
-    """Convergence time T_f [s], > 0."""
-
-    def __post_init__(self):
-        positive("rho0", self.rho0)
-        positive("rho_T", self.rho_T)
-        check_range("kappa", self.kappa, 0.0, 1.0)
-        positive("Tf", self.Tf)
-
-    def rho(self, t):
-        """ρ(t) for a scalar t [s]."""
-        return rho(self.rho0, self.rho_T, self.kappa, self.Tf, t)[0]
 
 
 @njit(cache=True, error_model="numpy")
@@ -59,23 +34,6 @@ def rho(rho0, rho_T, kappa, Tf, t):
     p = 1.0 / kappa
     rp = r**p  # one power per call: r^(p−1) = r^p / r (r > 0 here)
     return rho0 * rp + rho_T, -rho0 * p * (rp / r) / Tf
-
-
-@dataclasses.dataclass(frozen=True, kw_only=True)
-class Funnel:
-    """Exponential funnel ψ(t) = (ψ0 − ψ∞) e^(−a t) + ψ∞."""
-
-    psi0: float = 3.0
-    """ψ(0) [output unit]; must exceed the initial error (and its derivative, see each law)."""
-    psi_inf: float = 0.05
-    """Asymptotic width ψ∞ [output unit], in (0, ψ0]."""
-    decay: float = 2.0
-    """Decay rate a [1/s], > 0."""
-
-    def __post_init__(self):
-        positive("psi0", self.psi0)
-        check_range("psi_inf", self.psi_inf, 0.0, self.psi0, high_open=False)
-        positive("decay", self.decay)
 
 
 @njit(cache=True, error_model="numpy")
