@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 from harness.mcaplog import read_log  # noqa: E402
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
-E_LINTHRESH = 1e-3   # symmetric-log error axes: linear within ±1e-3, log beyond
+E_FLOOR = 1e-14      # |e| axes are logarithmic; exact zeros are drawn at this floor
 U_LINTHRESH = 10.0   # symmetric-log input axes: linear within ±10 N m (N)
 
 
@@ -51,20 +51,20 @@ def _series(by, key, case, backend, what, index):
 
 FIGURES = [
     # (file, paper figure, part, keys with labels, quantity, index, y label)
-    ("fig02_part1_e1.png", "Figure 2", "Part 1", "tf", "e", 0, "e1 = q1 − q1d [rad]"),
-    ("fig03_part1_e2.png", "Figure 3", "Part 1", "tf", "e", 1, "e2 = q2 − q2d [rad]"),
+    ("fig02_part1_e1.png", "Figure 2", "Part 1", "tf", "e", 0, "|e1| = |q1 − q1d| [rad]"),
+    ("fig03_part1_e2.png", "Figure 3", "Part 1", "tf", "e", 1, "|e2| = |q2 − q2d| [rad]"),
     ("fig04_part1_u1.png", "Figure 4", "Part 1", "tf", "u", 0, "u1 [N m]"),
     ("fig05_part1_u2.png", "Figure 5", "Part 1", "tf", "u", 1, "u2 [N m]"),
     ("fig06_part1_xi1.png", "Figure 6", "Part 1", "tf", "xi", 0, "ξ1"),
-    ("fig07_part2_e1.png", "Figure 7", "Part 2", "p2", "e", 0, "e1 [rad]"),
-    ("fig08_part2_e2.png", "Figure 8", "Part 2", "p2", "e", 1, "e2 [rad]"),
+    ("fig07_part2_e1.png", "Figure 7", "Part 2", "p2", "e", 0, "|e1| [rad]"),
+    ("fig08_part2_e2.png", "Figure 8", "Part 2", "p2", "e", 1, "|e2| [rad]"),
     ("fig09_part2_u1.png", "Figure 9", "Part 2", "p2", "u", 0, "u1 [N m]"),
     ("fig10_part2_u2.png", "Figure 10", "Part 2", "p2", "u", 1, "u2 [N m]"),
     ("fig11_part2_xi1.png", "Figure 11", "Part 2", "p2xi", "xi", 0, "ξ1"),
-    ("fig13_part3_e.png", "Figure 13", "Part 3", "p3", "e", 0, "e = y − y_ref [m]"),
+    ("fig13_part3_e.png", "Figure 13", "Part 3", "p3", "e", 0, "|e| = |y − y_ref| [m]"),
     ("fig14_part3_u.png", "Figure 14", "Part 3", "p3", "u", 0, "u [N]"),
     ("fig15_part3_xi.png", "Figure 15", "Part 3", "p3xi", "xi", 0, "ξ"),
-    ("dev_variants_e1.png", "Deviation", "Deviations", "dev", "e", 0, "e1 [rad]"),
+    ("dev_variants_e1.png", "Deviation", "Deviations", "dev", "e", 0, "|e1| [rad]"),
 ]
 
 
@@ -90,25 +90,22 @@ def figures(data: dict, out_dir: Path) -> list[dict]:
         for ax, case in zip(axes, ("nominal", "disturbed")):
             for k, (key, label) in enumerate(_keys(group, tf_values)):
                 color = COLORS[k % len(COLORS)]
-                s = _series(by, key, case, "analytic", what, idx)
-                if s is not None:
-                    ax.plot(s[0], s[1], color=color, lw=1.3, label=f"{label} (analytic)")
-                s = _series(by, key, case, "engine", what, idx)
-                if s is not None:
-                    ax.plot(s[0], s[1], color=color, lw=0.9, ls=":", label=f"{label} (engine)")
+                for backend, lw, ls in (("analytic", 1.3, "-"), ("engine", 0.9, ":")):
+                    s = _series(by, key, case, backend, what, idx)
+                    if s is not None:
+                        y = np.maximum(np.abs(s[1]), E_FLOOR) if what == "e" else s[1]
+                        ax.plot(s[0], y, color=color, lw=lw, ls=ls, label=f"{label} ({backend})")
                 if what == "e":
                     band = _series(by, key, case, "analytic", "rho", 0)
                     funnel = _series(by, key, case, "analytic", "psi", 0)
                     if funnel is not None:
-                        ax.plot(funnel[0], funnel[1], color=color, lw=0.8, ls="-.")
-                        ax.plot(funnel[0], -funnel[1], color=color, lw=0.8, ls="-.",
-                                label=f"±ψ(t) of {label.split(' =')[0]}")
+                        ax.plot(funnel[0], funnel[1], color=color, lw=0.8, ls="-.",
+                                label=f"ψ(t) of {label.split(' =')[0]}")
                     elif band is not None and (group == "tf" or k == 0):
-                        ax.plot(band[0], band[1], color=color if group == "tf" else "k", lw=0.8, ls="--")
-                        ax.plot(band[0], -band[1], color=color if group == "tf" else "k", lw=0.8, ls="--",
-                                label="±ρ(t)" if group != "tf" else f"±ρ(t), T_f = {label.split('= ')[1]}")
+                        ax.plot(band[0], band[1], color=color if group == "tf" else "k", lw=0.8, ls="--",
+                                label="ρ(t)" if group != "tf" else f"ρ(t), T_f = {label.split('= ')[1]}")
             if what == "e":
-                ax.set_yscale("symlog", linthresh=E_LINTHRESH)
+                ax.set_yscale("log")
             elif what == "u":
                 ax.set_yscale("symlog", linthresh=U_LINTHRESH)
             ax.set_title(f"{fig_id} ({part}), {case}")
@@ -123,7 +120,7 @@ def figures(data: dict, out_dir: Path) -> list[dict]:
         path = out_dir / fname
         fig.savefig(path, dpi=100)
         plt.close(fig)
-        scale = {"e": f"symmetric-log axis, linear within ±{E_LINTHRESH:g}",
+        scale = {"e": f"|e| on a log axis (zeros at {E_FLOOR:g}) with the band ρ(t) and funnels ψ(t)",
                  "u": f"symmetric-log axis, linear within ±{U_LINTHRESH:g}"}.get(what, "linear axis")
         out.append({"file": fname, "figure": fig_id, "part": part,
                     "caption": f"{fig_id} ({part}): {ylabel}; solid: analytic (continuous-time reference), "
