@@ -93,11 +93,12 @@ class ThreadedSink:
     """Hands row blocks to a writer thread so encoding overlaps the (GIL-free) engine loop.
 
     ``rows`` queues a block (at most ``depth`` pending, so memory stays bounded and a crash
-    loses no more than the writer's own flush window plus those blocks); an error in the
-    thread is raised by the next ``rows`` or by ``join``.
+    loses no more than the writer's flush window plus the block being encoded and the one
+    queued: ``FLUSH_INTERVAL + 2 BLOCK_SECONDS`` of sim time); an error in the thread is raised
+    by the next ``rows`` or by ``join``.
     """
 
-    def __init__(self, sink, depth: int = 4):
+    def __init__(self, sink, depth: int = 1):
         self.sink = sink
         self.q: queue.Queue = queue.Queue(maxsize=depth)
         self.error: BaseException | None = None

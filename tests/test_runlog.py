@@ -150,8 +150,9 @@ def test_sigkill_then_recover_keeps_a_prefix_of_the_run(tmp_path):
     data = read_log(out)
     t = data.channels["/state"]["t"]
     assert kept["/state"] == len(t) > 0
-    # At most one flush interval (0.5 s of sim time) plus one runner block is lost.
-    assert t[-1] >= t_seen - runlog.FLUSH_INTERVAL - runner.BLOCK_SECONDS - 1e-3
+    # At most one flush interval (0.5 s of sim time) plus the block being encoded and the one
+    # queued for the writer thread is lost.
+    assert t[-1] >= t_seen - runlog.FLUSH_INTERVAL - 2 * runner.BLOCK_SECONDS - 1e-3
     # The salvaged prefix is exactly the same run's first part.
     ref = runner.run(scenario.load("arm-nfctsm", duration=float(t[-1]) + 0.01), "engine", out_dir=tmp_path / "ref")
     fresh = runlog.channel_arrays(ref.layout, ref.records, "engine")
