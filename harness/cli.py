@@ -103,7 +103,26 @@ def build_parser() -> argparse.ArgumentParser:
     rc.add_argument("output", help="where to write the salvaged MCAP")
     rc.add_argument("--json", action="store_true")
     rc.set_defaults(func=cmd_recover)
+
+    sw = sub.add_parser("sweep", help="run every point of a sweep file in parallel (local pool or Dask)",
+                        description="Run the product of a sweep file's varied parameters (TOML, see "
+                                    "harness/sweepspec.py) on a local process pool or a Dask cluster; every run "
+                                    "logs to MCAP, the table goes to OUT/results.csv and OUT/results.jsonl, "
+                                    "figures to OUT/plots. Rerunning with the same --out resumes.")
+    sw.add_argument("spec", help="sweep file (TOML)")
+    sw.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                    help="local worker processes (default: the spec's, else the number of CPUs)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://host:8786")
+    sw.add_argument("--out", metavar="DIR", help="output folder (default: logs/sweeps/<spec name>)")
+    sw.add_argument("--json", action="store_true", help="print the summary as JSON")
+    sw.set_defaults(func=cmd_sweep)
     return parser
+
+
+def cmd_sweep(args) -> int:
+    from harness.sweep import cli_main
+
+    return cli_main(args)
 
 
 def cmd_replay(args) -> int:

@@ -81,17 +81,11 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
         return Plant(name=name, module=module, model=model, params=module.params_from_model(model), xml=xml,
                      source="MJCF text (from a log)", variant={})
     if mjcf_path is not None:
-        model = base.compile_path(mjcf_path)  # MuJoCo's own message first, with its line.
-        root = base.load_root(mjcf_path)
+        base.compile_path(mjcf_path)  # MuJoCo's own message first, with its line.
         source = str(mjcf_path)
     else:
-        root = None
         source = str(module.XML_PATH)
-    root = module.build(root=root, **variant)
-    if timestep is not None:
-        root.option.timestep = timestep
-    if integrator is not None:
-        root.option.integrator = integrator
+    root = variant_root(name, mjcf_path=mjcf_path, variant=variant, timestep=timestep, integrator=integrator)
     xml = root.to_xml_string()
     model = base.compile_root(root)
     params = module.params_from_model(model)
@@ -99,6 +93,24 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
         source += " with " + ", ".join(f"{k}={v}" for k, v in sorted(variant.items()))
     return Plant(name=name, module=module, model=model, params=params, xml=xml, source=source,
                  variant=variant)
+
+
+def variant_root(name: str, *, mjcf_path: str | Path | None = None, variant: dict | None = None,
+                 timestep: float | None = None, integrator: str | None = None):
+    """The PyMJCF tree ``load_plant`` compiles: the registered (or user's) MJCF with ``variant``
+    applied and the ``<option>`` overrides set (arguments as for ``load_plant``).
+
+    Returns:
+      dm_control.mjcf.RootElement (``to_xml_string()`` is the plant's ``xml``).
+    """
+    module = models.get(name)
+    root = base.load_root(mjcf_path) if mjcf_path is not None else None
+    root = module.build(root=root, **(variant or {}))
+    if timestep is not None:
+        root.option.timestep = timestep
+    if integrator is not None:
+        root.option.integrator = integrator
+    return root
 
 
 INTEGRATORS = {"Euler": mujoco.mjtIntegrator.mjINT_EULER, "RK4": mujoco.mjtIntegrator.mjINT_RK4,

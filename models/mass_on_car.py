@@ -236,6 +236,31 @@ def params_from_model(model: mujoco.MjModel) -> Params:
 
 
 VARIANT_KEYS = ("mass_scale", "alpha", "k", "d")
+MASS_SCALE_BODIES = ("car", "mass")
+"""Bodies whose masses ``mass_scale`` multiplies, in its order (a sweep writes them per simulation)."""
+
+
+def mass_scales(mass_scale) -> np.ndarray:
+    """``mass_scale`` (scalar or per body) as one factor per ``MASS_SCALE_BODIES``, shape (2,).
+
+    Raises:
+      ModelError: a factor that is not positive and finite.
+    """
+    scale = base.real_values(mass_scale, f"{NAME}: mass_scale")
+    if scale.ndim == 1 and scale.shape != (len(MASS_SCALE_BODIES),):
+        raise ModelError(f"{NAME}: mass_scale must be one number or {len(MASS_SCALE_BODIES)}, got {mass_scale!r}")
+    scale = np.broadcast_to(scale, (len(MASS_SCALE_BODIES),))
+    if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+        raise ModelError(f"{NAME}: mass_scale must be positive and finite, got {mass_scale!r}")
+    return scale
+
+
+def scale_masses(root, scale) -> None:
+    """Multiplies the masses of ``MASS_SCALE_BODIES`` in a PyMJCF tree by ``scale`` (2,), in place."""
+    for name, s in zip(MASS_SCALE_BODIES, scale):
+        body = root.find("body", name)
+        if s != 1.0:
+            body.inertial.mass = float(body.inertial.mass) * float(s)
 
 
 def build(*, mass_scale: float | tuple[float, float] = 1.0, alpha: float | None = None,
@@ -249,20 +274,16 @@ def build(*, mass_scale: float | tuple[float, float] = 1.0, alpha: float | None 
       root: start from this tree instead of ``mass_on_car.xml``.
     """
     root = base.load_root(XML_PATH) if root is None else root
-    scale = np.broadcast_to(np.asarray(mass_scale, dtype=float), (2,))
-    if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-        raise ModelError(f"{NAME}: mass_scale must be positive and finite, got {mass_scale!r}")
-    for name, s in zip(("car", "mass"), scale):
-        body = root.find("body", name)
-        if s != 1.0:
-            body.inertial.mass = float(body.inertial.mass) * float(s)
+    scale_masses(root, mass_scales(mass_scale))
     joint_s = root.find("joint", "s")
     if alpha is not None:
+        alpha = base.real_number(alpha, f"{NAME}: alpha")
         if not (math.isfinite(alpha) and 0 < alpha <= math.pi / 2):
             raise ModelError(f"{NAME}: alpha must lie in (0, pi/2], got {alpha!r}")
         joint_s.axis = [math.cos(alpha), 0.0, math.sin(alpha)]
     for attr, value in (("stiffness", k), ("damping", d)):
         if value is not None:
+            value = base.real_number(value, f"{NAME}: {attr}")
             if not (math.isfinite(value) and value >= 0):
                 raise ModelError(f"{NAME}: {attr} must be >= 0 and finite, got {value!r}")
             setattr(joint_s, attr, value)

@@ -290,6 +290,31 @@ def params_from_model(model: mujoco.MjModel) -> Params:
 
 
 VARIANT_KEYS = ("payload_mass", "mass_scale")
+MASS_SCALE_BODIES = ("link1", "link2")
+"""Bodies whose masses ``mass_scale`` multiplies, in its order (a sweep writes them per simulation)."""
+
+
+def mass_scales(mass_scale) -> np.ndarray:
+    """``mass_scale`` (scalar or per body) as one factor per ``MASS_SCALE_BODIES``, shape (2,).
+
+    Raises:
+      ModelError: a factor that is not positive and finite.
+    """
+    scale = base.real_values(mass_scale, f"{NAME}: mass_scale")
+    if scale.ndim == 1 and scale.shape != (len(MASS_SCALE_BODIES),):
+        raise ModelError(f"{NAME}: mass_scale must be one number or {len(MASS_SCALE_BODIES)}, got {mass_scale!r}")
+    scale = np.broadcast_to(scale, (len(MASS_SCALE_BODIES),))
+    if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+        raise ModelError(f"{NAME}: mass_scale must be positive and finite, got {mass_scale!r}")
+    return scale
+
+
+def scale_masses(root, scale) -> None:
+    """Multiplies the masses of ``MASS_SCALE_BODIES`` in a PyMJCF tree by ``scale`` (2,), in place."""
+    for name, s in zip(MASS_SCALE_BODIES, scale):
+        body = root.find("body", name)
+        if s != 1.0:
+            body.inertial.mass = float(body.inertial.mass) * float(s)
 
 
 def build(*, payload_mass: float = 0.0, mass_scale: float | tuple[float, float] = 1.0,
@@ -305,15 +330,11 @@ def build(*, payload_mass: float = 0.0, mass_scale: float | tuple[float, float] 
       dm_control.mjcf.RootElement; compile it with ``models.base.compile_root``.
     """
     root = base.load_root(XML_PATH) if root is None else root
-    scale = np.broadcast_to(np.asarray(mass_scale, dtype=float), (2,))
-    if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-        raise ModelError(f"{NAME}: mass_scale must be positive and finite, got {mass_scale!r}")
+    scale = mass_scales(mass_scale)
+    payload_mass = base.real_number(payload_mass, f"{NAME}: payload_mass")
     if not math.isfinite(payload_mass) or payload_mass < 0:
         raise ModelError(f"{NAME}: payload_mass must be >= 0 and finite, got {payload_mass!r}")
-    for name, s in zip(("link1", "link2"), scale):
-        body = root.find("body", name)
-        if s != 1.0:
-            body.inertial.mass = float(body.inertial.mass) * float(s)
+    scale_masses(root, scale)
     if payload_mass > 0:
         link2 = root.find("body", "link2")
         tip = root.find("site", "tip")

@@ -1,0 +1,130 @@
+"""Benchmark: the batched engine backend against bare ``mujoco.batch`` stepping of the same batch.
+
+Target (issue 6): per simulation step, a batched sweep (``harness.batch_backend.run_batch``:
+disturbance, controller, checks, metrics and log rows of every simulation, then
+``Batch.step``) costs at most 1.2x stepping the same ``mujoco.batch.Batch`` (same model,
+timestep, integrator, nsim, threads, persistent) with a trivial controller (``ctrl = 0``
+written from Python every step). Both are timed back to back in this process, best of
+``--repeat``; setup (compiling the model, making the batch) is outside both timings.
+
+Also prints the controller's own cost (the same compiled ``controller_eval`` +
+``metrics_update`` per simulation with no engine), so the ratio can be split into the law's
+arithmetic, which any controller must pay, and the batching's overhead.
+
+    .venv/bin/python bench/batch_bench.py [--scenario arm-nfctsm] [--nsim 256] [--steps 4000]
+        [--threads 1] [--repeat 3] [--set KEY=VALUE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import mujoco
+import mujoco.batch
+import numpy as np
+from numba import njit
+
+from harness import batch_backend, closedloop as cl, runner, scenario
+
+
+@njit(cache=True, error_model="numpy")
+def _controller_only(nstep, h, K, nsig, model_id, mpar, law_id, lpar, ref, noise, u_max, qpos, qvel, z, u, u_prev,
+                     per, glob, rho_T, t_final):
+    """The law's arithmetic per simulation at every control step (step % K == 0), without the engine."""
+    nsim, nv = qpos.shape
+    ny = ref.shape[0]
+    nz = z.shape[1]
+    meas = np.empty(2 * nv)
+    y, ydot, yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny)
+    f, e = np.empty(ny), np.empty(ny)
+    binv = np.empty((u.shape[1], ny))
+    zdot = np.empty(nz)
+    sg = np.empty(nsig)
+    acc = 0.0
+    for k in range(0, nstep, K):
+        t = k * h
+        for s in range(nsim):
+            m = cl.controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, qpos[s], qvel[s], z[s],
+                                   meas, y, ydot, yd, yd1, yd2, f, binv, u[s], zdot, sg)
+            for i in range(ny):
+                e[i] = y[i] - yd[i]
+            cl.metrics_update(per[s], glob[s], t, K * h, e, sg[sg.shape[0] - 1], rho_T, u[s], u_prev[s], t_final)
+            for j in range(nz):
+                z[s, j] += K * h * zdot[j]
+            acc += m
+    return acc
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="arm-nfctsm")
+    ap.add_argument("--nsim", type=int, default=256)
+    ap.add_argument("--steps", type=int, default=4000, help="physics steps per simulation")
+    ap.add_argument("--threads", type=int, default=1, help="mujoco.batch threads (a sweep worker uses 1)")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
+    args = ap.parse_args()
+    base = scenario.load(args.scenario, args.overrides)
+    duration = args.steps * base.timestep
+    # Gains vary per simulation (a sweep over epsilon within the stable range), so each
+    # simulation runs its own controller; the sweep's default log rate (100 Hz).
+    eps = np.geomspace(5e-3, 5e-2, args.nsim).tolist() if base.law.NAME == "nfctsm" else None
+    scs = [scenario.load(args.scenario, [*args.overrides, "logging.rate_hz=100"]
+                         + ([f"controller.epsilon={eps[i]!r}"] if eps is not None else []), duration)
+           for i in range(args.nsim)]
+    batch_backend.run_batch(scs[:2])  # compile outside timing
+    _, true = runner.plants(base)
+    model = true.model
+
+    best_bare = best_batch = best_ctrl = float("inf")
+    for _ in range(args.repeat):
+        b = mujoco.batch.Batch(model, args.nsim, args.threads, persistent=True)
+        b.bind("qpos")[...] = base.qpos0
+        b.bind("qvel")[...] = base.qvel0
+        ctrl = b.bind("ctrl")
+        t0 = time.perf_counter()
+        for _ in range(args.steps):
+            ctrl[...] = 0.0
+            b.step()
+        best_bare = min(best_bare, time.perf_counter() - t0)
+        del b
+
+        res = batch_backend.run_batch(scs, nthread=args.threads, keep_records=False)
+        bad = [r for r in res if r.status != "completed" or r.steps != args.steps]
+        assert not bad, bad[0].message
+        best_batch = min(best_batch, res[0].metrics["wall_time"] * args.nsim)
+
+        ny = base.ny
+        nominal, _ = runner.plants(base)
+        qpos = np.tile(base.qpos0, (args.nsim, 1)) + 1e-3
+        qvel = np.tile(base.qvel0, (args.nsim, 1))
+        per = np.stack([cl.new_metrics(ny)[0] for _ in range(args.nsim)])
+        glob = np.stack([cl.new_metrics(ny)[1] for _ in range(args.nsim)])
+        z = np.zeros((args.nsim, base.law.state_size(ny)))
+        u, u_prev = np.zeros((args.nsim, model.nu)), np.zeros((args.nsim, model.nu))
+        fixed = (cl.MODEL_IDS[base.model], nominal.params.as_array(), base.law.LAW_ID, base.law_params.as_array(ny),
+                 base.reference, base.noise, base.u_max)
+        nsig = sum(base.law.signals(ny).values())
+        K = base.steps_per_control
+        _controller_only(2, base.timestep, K, nsig, *fixed, qpos[:2], qvel[:2], z[:2].copy(), u[:2].copy(), u_prev[:2].copy(),
+                         per[:2].copy(), glob[:2].copy(), 0.01, 1.0)
+        t0 = time.perf_counter()
+        _controller_only(args.steps, base.timestep, K, nsig, *fixed, qpos, qvel, z, u, u_prev, per, glob,
+                         float(base.law_params.rho_T), 0.9 * duration)
+        best_ctrl = min(best_ctrl, time.perf_counter() - t0)
+
+    n = args.nsim * args.steps
+    bare, batched, ctrl_only = (1e6 * x / n for x in (best_bare, best_batch, best_ctrl))
+    print(f"scenario {base.name}: nsim {args.nsim}, {args.steps} steps each, integrator {base.integrator}, "
+          f"timestep {base.timestep:g} s, control period {base.control_period:g} s, {args.threads} thread(s), "
+          f"logging 100 Hz rows, best of {args.repeat}")
+    print(f"  mujoco.batch, ctrl = 0 from Python : {bare:.3f} us per simulation step ({best_bare:.3f} s)")
+    print(f"  batched sweep (run_batch)          : {batched:.3f} us per simulation step ({best_batch:.3f} s)")
+    print(f"  the law alone, no engine           : {ctrl_only:.3f} us per simulation step")
+    print(f"  ratio batched / bare               : {batched / bare:.3f} (target <= 1.2)")
+    print(f"  ratio without the law's arithmetic : {(batched - ctrl_only) / bare:.3f}")
+
+
+if __name__ == "__main__":
+    main()

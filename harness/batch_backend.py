@@ -1,0 +1,522 @@
+"""The ``engine`` backend for many runs at once: one ``mujoco.batch.Batch``, one compiled controller pass.
+
+Runs that share a compiled model (``group_key``: model and variant, structural mismatch,
+timestep, integrator, law, control period, horizon and log rate) differ only in what is
+per simulation: controller gains, reference, disturbances, sensor noise, initial state,
+limits and the mass mismatch, which becomes per-simulation ``body_mass`` (followed by
+``Batch.set_const``, so every constant the compiler derives from the masses follows too).
+Each batch step is
+
+1. one compiled pass over the batch axis (``pre_step``): the previous step's checks, then
+   for every running simulation what ``engine_backend.run_block`` does before ``mj_step``:
+   D(t) into ``qfrc_applied``; at control steps the controller (``closedloop.controller_eval``),
+   the boundary / finite / |u| guard checks, ``closedloop.metrics_update``, ``ctrl`` and
+   z ← z + K h ż;
+2. at log ticks, ``Batch.forward`` and a second pass (``log_rows``) that writes the log row
+   (with the true model's residual at the engine's qacc) before advancing z, as run_block does;
+3. ``Batch.step`` on the simulations still running.
+
+The same functions in the same order as run_block, on per-simulation state, so a batched
+run gives bit-identical records and metrics to the one-by-one engine backend (tested).
+Python pays per batch step (two compiled calls and one batch call), not per simulation
+step. A simulation that stops (boundary, non-finite, |u| guard, MuJoCo warning, time not
+advancing) keeps its status and everything up to that point; the others continue.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+import types
+from pathlib import Path
+
+import mujoco
+import mujoco.batch
+import numpy as np
+from numba import njit
+
+import models
+from harness import closedloop as cl
+from harness import engine_backend as eb
+from harness import runlog, runner
+from harness.errors import InputError
+from harness.plant import load_plant, variant_root
+from harness.scenario import Scenario
+
+ENGINE_ERROR = max(eb.STATUS_TEXT) + 1
+"""Stop code of a simulation MuJoCo raised an error in (``mju_error``; the batch keeps its state)."""
+FIELD_KEYS = ("mass_scale",)
+"""Variant keys a batch gives each simulation as model fields (the rest change the model's structure)."""
+
+
+def _canon(d: dict) -> str:
+    return json.dumps(d, sort_keys=True, default=repr)
+
+
+def split_variant(sc: Scenario) -> tuple[dict, dict]:
+    """(structural, per-simulation) parts of the simulated plant's variant ``{**variant, **mismatch}``.
+
+    ``mass_scale`` is per simulation for models that name the bodies it scales
+    (``MASS_SCALE_BODIES``); every other key is structural (one compiled model per value).
+    """
+    true_variant = {**sc.variant, **sc.mismatch}
+    module = models.get(sc.model)
+    fields = {k: true_variant.pop(k) for k in FIELD_KEYS
+              if k in true_variant and hasattr(module, "MASS_SCALE_BODIES")}
+    return true_variant, fields
+
+
+def group_key(sc: Scenario) -> tuple:
+    """Runs with equal keys step together in one batch (one compiled model, one step count)."""
+    structural, _ = split_variant(sc)
+    block, log_every, _ = runner.engine_block(sc)
+    return (sc.model, _canon(sc.variant), _canon(structural), float(sc.timestep), sc.integrator,
+            sc.law.NAME, sc.steps_per_control, int(round(sc.duration / sc.timestep)), log_every)
+
+
+def mass_scale_of(sc: Scenario) -> np.ndarray:
+    """The simulated plant's mass factors, one per ``MASS_SCALE_BODIES`` (validated, ModelError)."""
+    module = models.get(sc.model)
+    _, fields = split_variant(sc)
+    return np.array(module.mass_scales(fields.get("mass_scale", 1.0)), dtype=float)
+
+
+def _stack(arrays: list[np.ndarray], width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of differing counts padded into (n, max rows, width), with the counts (n,)."""
+    counts = np.array([a.shape[0] for a in arrays], dtype=np.int64)
+    out = np.zeros((len(arrays), max(1, int(counts.max(initial=0))), width))
+    for i, a in enumerate(arrays):
+        out[i, :a.shape[0]] = a
+    return out, counts
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, state, work):
+    """One batch step's compiled pass before the engine steps; returns how many still run.
+
+    Args:
+      step: the step about to be taken (t = step h [s]).
+      check_prev: first check the step the batch just took (warnings, time, finite state).
+      control: then prepare this step (disturbance, controller, checks, metrics, ctrl).
+      defer_log: a log tick: leave the row and z ← z + K h ż to ``log_rows``.
+      run: (running (nsim,) uint8, status code (nsim,), steps done (nsim,), warning sum at
+        the start (nsim,), engine time before the step (nsim,)).
+      bound: the batch's live arrays (qpos, qvel, ctrl, qfrc_applied, time, warning
+        (nsim, mjNWARN, 2), qacc, qfrc_actuator).
+      fixed: per-simulation inputs (model id, nominal params, true params, law id, law
+        params, reference, sensor-noise tones and counts, u_max, bias, steps and counts,
+        tones and counts, u_guard, t_final, rho_T, true_out: metrics and logs use the true
+        plant's output, as ``run_block``'s flag).
+      state: per-simulation controller state and metrics (z, u, u_prev, per, glob).
+      work: per-simulation scratch kept for ``log_rows`` (meas, y, ydot, yd, yd1, yd2, f,
+        binv, zdot, sg, margin, dist, e, true y, true ẏ, true f, true B⁻¹).
+    """
+    running, status, done, warn0, t_before = run
+    qpos, qvel, ctrl, applied, d_time, warning = bound[0], bound[1], bound[2], bound[3], bound[4], bound[5]
+    (model_id, mpar, tpar, law_id, lpar, ref, noise, n_noise, u_max, bias, fsteps, n_fsteps, tones, n_tones,
+     u_guard, t_final, rho_T, true_out) = fixed
+    z, u, u_prev, per, glob = state
+    meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
+    nsim = running.shape[0]
+    nv = qpos.shape[1]
+    ny = y.shape[1]
+    nu = u.shape[1]
+    nz = z.shape[1]
+    nsig = sg.shape[1]
+    t = step * h
+    n_running = 0
+    for s in range(nsim):
+        if running[s] == 0:
+            continue
+        if check_prev:
+            w = 0
+            for j in range(warning.shape[1]):
+                w += warning[s, j, 1]
+            stop = eb.OK
+            if w != warn0[s]:
+                stop = eb.WARNING
+            elif not d_time[s] > t_before[s]:
+                stop = eb.TIME_STUCK
+            else:
+                for j in range(nv):
+                    if not (np.isfinite(qpos[s, j]) and np.isfinite(qvel[s, j])):
+                        stop = eb.NONFINITE
+            done[s] += 1
+            if stop != eb.OK:
+                status[s] = stop
+                running[s] = 0
+                continue
+        if control:
+            cl.forces_eval(bias[s], fsteps[s, :n_fsteps[s]], tones[s, :n_tones[s]], t, dist[s])
+            for j in range(nv):
+                applied[s, j] = dist[s, j]
+            if step % K == 0:
+                m = cl.controller_eval(model_id, mpar[s], law_id, lpar[s], ref[s], noise[s, :n_noise[s]], u_max[s],
+                                       t, qpos[s], qvel[s], z[s], meas[s], y[s], ydot[s], yd[s], yd1[s], yd2[s],
+                                       f[s], binv[s], u[s], zdot[s], sg[s])
+                margin[s] = m
+                band = sg[s, nsig - 1]
+                if m <= 0.0:
+                    status[s] = eb.BOUNDARY
+                    running[s] = 0
+                    continue
+                finite = True
+                code = eb.OK
+                for a in range(nu):
+                    if not np.isfinite(u[s, a]):
+                        finite = False
+                    elif abs(u[s, a]) > u_guard[s]:
+                        code = eb.GUARD
+                for j in range(nz):
+                    if not np.isfinite(zdot[s, j]):
+                        finite = False
+                if not finite:
+                    code = eb.NONFINITE
+                if code != eb.OK:
+                    status[s] = code
+                    running[s] = 0
+                    continue
+                if true_out[s]:
+                    cl.plant_output(model_id, tpar[s], qpos[s], qvel[s], yt[s], ydt[s], ft[s], binvt[s])
+                else:
+                    for i in range(ny):
+                        yt[s, i] = y[s, i]
+                        ydt[s, i] = ydot[s, i]
+                for i in range(ny):
+                    e[s, i] = yt[s, i] - yd[s, i]
+                cl.metrics_update(per[s], glob[s], t, K * h, e[s], band, rho_T[s], u[s], u_prev[s], t_final[s])
+                for a in range(nu):
+                    ctrl[s, a] = u[s, a]
+                if not defer_log:
+                    for j in range(nz):
+                        z[s, j] += K * h * zdot[s, j]
+            t_before[s] = d_time[s]
+        n_running += 1
+    return n_running
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def log_rows(step, h, K, run, bound, fixed, state, work, rows, logbuf, cols):
+    """The log rows of a log tick, after ``Batch.forward``; then z ← z + K h ż (as run_block).
+
+    Args:
+      rows: rows written so far in this block per simulation (nsim,), advanced here.
+      logbuf: (nsim, rows per block, layout width) row buffers.
+      cols: column starts (``runner.engine_columns``).
+    """
+    running = run[0]
+    qpos, qvel, qacc, actuator = bound[0], bound[1], bound[6], bound[7]
+    model_id, tpar = fixed[0], fixed[2]
+    z = state[0]
+    u = state[1]
+    meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
+    nsim = running.shape[0]
+    nv = qpos.shape[1]
+    ny = y.shape[1]
+    nu = u.shape[1]
+    nz = z.shape[1]
+    nsig = sg.shape[1]
+    t = step * h
+    M = np.empty((nv, nv))
+    c = np.empty(nv)
+    g = np.empty(nv)
+    p = np.empty(nv)
+    for s in range(nsim):
+        if running[s] == 0:
+            continue
+        if rows[s] < logbuf.shape[1]:
+            band = sg[s, nsig - 1]
+            cl.plant_dynamics(model_id, tpar[s], qpos[s], qvel[s], M, c, g, p)
+            row = logbuf[s, rows[s]]
+            row[0] = t
+            for j in range(nv):
+                row[cols[0] + j] = qpos[s, j]
+                row[cols[1] + j] = qvel[s, j]
+                row[cols[12] + j] = dist[s, j]
+                acc = c[j] + g[j] - p[j] - actuator[s, j] - dist[s, j]
+                for l in range(nv):
+                    acc += M[j, l] * qacc[s, l]
+                row[cols[16] + j] = acc
+            for i in range(ny):
+                row[cols[2] + i] = yd[s, i]
+                row[cols[3] + i] = yd1[s, i]
+                row[cols[4] + i] = yd2[s, i]
+                row[cols[5] + i] = yt[s, i]
+                row[cols[6] + i] = ydt[s, i]
+                row[cols[7] + i] = e[s, i]
+                row[cols[8] + i] = ydt[s, i] - yd1[s, i]
+                row[cols[10] + i] = band - abs(e[s, i])
+            row[cols[9]] = band
+            for a in range(nu):
+                row[cols[11] + a] = u[s, a]
+            for j in range(nz):
+                row[cols[13] + j] = z[s, j]
+            for j in range(nsig):
+                row[cols[14] + j] = sg[s, j]
+            row[cols[15]] = margin[s]
+            rows[s] += 1
+        for j in range(nz):
+            z[s, j] += K * h * zdot[s, j]
+
+
+class _Plants:
+    """The group's compiled model and, per simulation, the mass factors and MJCF texts."""
+
+    def __init__(self, scenarios: list[Scenario]):
+        sc0 = scenarios[0]
+        self.module = models.get(sc0.model)
+        self.structural, _ = split_variant(sc0)
+        self.nominal = load_plant(sc0.model, variant=sc0.variant)
+        self.base = load_plant(sc0.model, variant=self.structural, timestep=sc0.timestep, integrator=sc0.integrator)
+        self.scales = np.stack([mass_scale_of(sc) for sc in scenarios]) if hasattr(
+            self.module, "MASS_SCALE_BODIES") else None
+        self._sc0 = sc0
+        self._root = None
+
+    def scaled(self, s: int) -> bool:
+        """Whether simulation s has masses other than the compiled model's."""
+        return self.scales is not None and bool(np.any(self.scales[s] != 1.0))
+
+    def _apply(self, s: int) -> list[float]:
+        """Scales the group's MJCF tree as ``load_plant`` would for simulation s; returns the
+        scaled bodies' masses, exactly as the MJCF text carries them (%.17g round-trips)."""
+        if self._root is None:
+            sc = self._sc0
+            self._root = variant_root(sc.model, variant=self.structural, timestep=sc.timestep,
+                                      integrator=sc.integrator)
+            self._bodies = [self._root.find("body", n) for n in self.module.MASS_SCALE_BODIES]
+            self._masses = [b.inertial.mass for b in self._bodies]
+        for b, m in zip(self._bodies, self._masses):
+            b.inertial.mass = m
+        self.module.scale_masses(self._root, self.scales[s])
+        return [float(b.inertial.mass) for b in self._bodies]
+
+    def masses(self) -> np.ndarray:
+        """Per-simulation ``body_mass`` (nsim, nbody): what each simulation's MJCF compiles to."""
+        ids = [mujoco.mj_name2id(self.base.model, mujoco.mjtObj.mjOBJ_BODY, n) for n in self.module.MASS_SCALE_BODIES]
+        out = np.tile(self.base.model.body_mass, (self.scales.shape[0], 1))
+        for s in range(out.shape[0]):
+            if self.scaled(s):
+                out[s, ids] = self._apply(s)
+        return out
+
+    def true_xml(self, s: int) -> str:
+        """The MJCF ``load_plant`` compiles for simulation s (the log's ``model.xml``)."""
+        if not self.scaled(s):
+            return self.base.xml
+        self._apply(s)
+        return self._root.to_xml_string()
+
+
+def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthread: int = 1,
+              keep_records: bool = True, persistent: bool = True) -> list[runner.RunResult]:
+    """Runs scenarios of one ``group_key`` together on the engine backend.
+
+    Args:
+      scenarios: the runs, all with the same ``group_key``.
+      log_files: an MCAP path per run (None: no log for that run); logging as each
+        scenario's ``[logging]`` says. Default: no logs.
+      nthread: threads of the batch (``mujoco.batch``); the compiled passes run on the
+        caller's thread.
+      keep_records: keep every log row in the results (False: only the last row, which is
+        what a diverged run's final state needs; bounds memory in long sweeps).
+      persistent: one MjData per simulation (``mujoco.batch``'s persistent mode, the
+        default); False shares one per thread, which measured ~10 % faster here and gives
+        the same results (tested).
+
+    Returns:
+      One RunResult per scenario, in order; ``wall_time`` is the batch's wall time divided by
+      the number of simulations (their share of it).
+
+    Raises:
+      InputError: scenarios of different groups; what ``runner.run`` raises for a bad start.
+    """
+    if not scenarios:
+        return []
+    nsim = len(scenarios)
+    key = group_key(scenarios[0])
+    for sc in scenarios[1:]:
+        if group_key(sc) != key:
+            raise InputError("run_batch needs runs that share one compiled model (harness.batch_backend.group_key)")
+    sc0 = scenarios[0]
+    plants = _Plants(scenarios)
+    nominal, base = plants.nominal, plants.base
+    layout = runner.layout_for(sc0, base)
+    ny, nv, nu = sc0.ny, base.model.nv, base.model.nu
+    for sc in scenarios:
+        runner.check_start(sc, nominal)
+    y0s = [runner._initial_error(sc, nominal) for sc in scenarios]
+
+    batch = mujoco.batch.Batch(base.model, nsim, nthread, persistent=persistent)
+    trues = [base] * nsim
+    if any(plants.scaled(s) for s in range(nsim)):
+        batch.expand("body_mass")[...] = plants.masses()
+        batch.set_const()  # every constant the compiler derives from the masses follows
+        for s in range(nsim):
+            if plants.scaled(s):
+                trues[s] = dataclasses.replace(base, params=plants.module.params_from_model(batch.get_model(s)))
+    tpars = np.stack([p.params.as_array() for p in trues])
+    true_out = np.array([runner._true_output_differs(sc, nominal, p) for sc, p in zip(scenarios, trues)],
+                        dtype=np.uint8)
+    qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
+    qpos[...] = np.stack([sc.qpos0 for sc in scenarios])
+    qvel[...] = np.stack([sc.qvel0 for sc in scenarios])
+    bound = (qpos, qvel, batch.bind("ctrl"), batch.bind("qfrc_applied"), batch.bind("time"), batch.warning,
+             batch.bind("qacc"), batch.bind("qfrc_actuator"))
+
+    noise, n_noise = _stack([sc.noise for sc in scenarios], 4)
+    fsteps, n_fsteps = _stack([sc.forces.steps for sc in scenarios], 3)
+    tones, n_tones = _stack([sc.forces.tones for sc in scenarios], 4)
+    fixed = (cl.MODEL_IDS[sc0.model], np.tile(nominal.params.as_array(), (nsim, 1)), tpars, sc0.law.LAW_ID,
+             np.stack([sc.law_params.as_array(ny) for sc in scenarios]), np.stack([sc.reference for sc in scenarios]),
+             noise, n_noise, np.stack([sc.u_max for sc in scenarios]),
+             np.stack([sc.forces.bias for sc in scenarios]), fsteps, n_fsteps, tones, n_tones,
+             np.array([sc.u_guard for sc in scenarios], dtype=float),
+             np.array([0.9 * sc.duration for sc in scenarios]),
+             np.array([float(sc.law_params.rho_T) for sc in scenarios]), true_out)
+    nz = sc0.law.state_size(ny)
+    metrics = [cl.new_metrics(ny) for _ in scenarios]
+    state = (np.stack([sc.law.initial_state(ny).astype(float) for sc in scenarios]), np.zeros((nsim, nu)),
+             np.zeros((nsim, nu)), np.stack([m[0] for m in metrics]), np.stack([m[1] for m in metrics]))
+    work = (np.empty((nsim, 2 * nv)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)),
+            np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, nu, ny)),
+            np.empty((nsim, nz)), np.empty((nsim, layout.nsig)), np.empty(nsim), np.empty((nsim, nv)),
+            np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)),
+            np.empty((nsim, nu, ny)))
+    warn0 = batch.warning[:, :, 1].sum(axis=1).astype(np.int64)
+    run = (np.ones(nsim, dtype=np.uint8), np.zeros(nsim, dtype=np.int64), np.zeros(nsim, dtype=np.int64), warn0,
+           np.zeros(nsim))
+    running, status, done = run[0], run[1], run[2]
+
+    errors: dict[int, str] = {}
+    sinks: list = [None] * nsim
+    log_files = list(log_files) if log_files is not None else [None] * nsim
+    try:
+        for s, sc in enumerate(scenarios):
+            if sc.log_enabled and log_files[s] is not None:
+                true_like = types.SimpleNamespace(xml=plants.true_xml(s))
+                sinks[s] = runlog.RunLog(Path(log_files[s]), sc, "engine", layout, true_like, nominal)
+        t0 = time.perf_counter()
+        with runner.Interrupt() as intr:
+            blocks, flags = _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_records, intr,
+                                  errors)
+        wall = time.perf_counter() - t0
+    except BaseException:
+        for sink in sinks:
+            if sink is not None:
+                sink.abort()
+        raise
+
+    h = sc0.timestep
+    results = []
+    final_q, final_v = np.array(qpos), np.array(qvel)
+    z = state[0]
+    cols = layout.columns()
+    for s, sc in enumerate(scenarios):
+        steps = int(done[s])
+        code = int(status[s])
+        if code == ENGINE_ERROR:
+            st, message = "diverged", f"MuJoCo error at t = {steps * h:.6g} s: {errors[s]}"
+        elif code != eb.OK:
+            st, message = runner.engine_stop(sc, code, steps * h, batch.warning[s, :, 1])
+        elif flags[s]:
+            st, message = "interrupted", f"{flags[s]} at t = {steps * h:.6g} s"
+        else:
+            st, message = "completed", ""
+        records = np.concatenate(blocks[s]) if blocks[s] else np.empty((0, layout.width))
+        if st != "diverged":
+            fin = np.concatenate([final_q[s], final_v[s], z[s]])
+        elif len(records):
+            last = records[-1]
+            fin = np.concatenate([last[cols["q"]], last[cols["qvel"]], z[s]])
+        else:
+            fin = np.concatenate([np.full(2 * nv, np.nan), z[s]])
+        out = (st, message, steps * h, steps, records, state[3][s], state[4][s], fin)
+        result = runner.assemble(sc, "engine", layout, out, wall / nsim, y0s[s])
+        if sinks[s] is not None:
+            try:
+                result.log = str(sinks[s].finish(result))
+            except BaseException:
+                for sink in sinks[s + 1:]:
+                    if sink is not None:
+                        sink.abort()
+                raise
+        results.append(result)
+    return results
+
+
+def _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_records, intr, errors):
+    """Steps the batch block by block; returns each simulation's row blocks and interrupt flags."""
+    h, K = sc0.timestep, sc0.steps_per_control
+    n_total = int(round(sc0.duration / h))
+    block, log_every, rows_per_block = runner.engine_block(sc0)
+    cols = runner.engine_columns(layout)
+    running = run[0]
+    nsim = running.shape[0]
+    blocks = [[] for _ in range(nsim)]
+    flags = [None] * nsim
+    rows = np.zeros(nsim, dtype=np.int64)
+    ids = None
+    n_running = nsim
+    step = 0
+    while step < n_total and n_running:
+        n = min(block, n_total - step)
+        logbuf = np.empty((nsim, rows_per_block, layout.width))
+        rows[:] = 0
+        pending = False
+        for j in range(n):
+            st = step + j
+            tick = st % K == 0 and (st // K) % log_every == 0
+            now = pre_step(st, pending, True, tick, h, K, run, bound, fixed, state, work)
+            pending = False
+            if now != n_running:
+                n_running = now
+                ids = None if now == nsim else np.flatnonzero(running).astype(np.int32)
+            if not now:
+                break
+            if tick:
+                batch.forward(ids)
+                log_rows(st, h, K, run, bound, fixed, state, work, rows, logbuf, cols)
+            _step(batch, ids, run, errors)
+            pending = True
+        if pending:
+            n_running = pre_step(step + n, True, False, False, h, K, run, bound, fixed, state, work)
+            ids = None if n_running == nsim else np.flatnonzero(running).astype(np.int32)
+        step += n
+        for s in range(nsim):
+            r = int(rows[s])
+            if r:
+                chunk = logbuf[s, :r].copy()
+                if keep_records:
+                    blocks[s].append(chunk)
+                else:
+                    blocks[s] = [chunk[-1:]]
+                if sinks[s] is not None:
+                    sinks[s].rows(chunk)
+        if intr.flag and n_running:
+            for s in np.flatnonzero(running):
+                flags[s] = intr.flag
+            running[:] = 0
+            n_running = 0
+    return blocks, flags
+
+
+def _step(batch, ids, run, errors: dict) -> None:
+    """Batch.step; a simulation MuJoCo raised an error in stops with ENGINE_ERROR (its state is kept)."""
+    try:
+        batch.step(ids)
+    except mujoco.batch.SimulationError as exc:
+        running, status = run[0], run[1]
+        for s in exc.ids:
+            running[s] = 0
+            status[s] = ENGINE_ERROR
+            errors[int(s)] = batch.error(int(s))
+
+
+def warm_up() -> None:
+    """Compiles (or loads from numba's cache) the batch passes, e.g. before forking workers."""
+    from harness import scenario
+
+    sc = scenario.load("arm-nfctsm", ["logging.enabled=false"], duration=1e-5)
+    run_batch([sc])

@@ -1,0 +1,466 @@
+"""Sweeps at scale: ``harness sweep SPEC.toml`` runs every point of a sweep file in parallel.
+
+The parent validates every run (``sweepspec.validate``) before any starts, skips the runs a
+previous invocation with the same ``--out`` already finished (``sweeptable``), plans tasks
+and hands them to an executor: a local process pool (``concurrent.futures``, one worker per
+core by default) or, with ``--scheduler tcp://...`` (or the spec's ``scheduler``), a Dask
+cluster through ``dask.distributed.Client.get_executor``, the same code path. Rows are
+written as soon as their task returns.
+
+Tasks: on the engine backend, runs that share a compiled model (``batch_backend.group_key``)
+go in chunks of up to ``batch_size`` simulations stepped together by one
+``mujoco.batch.Batch`` (bit-identical to running them one by one); chunks are sized so that
+there are about four per worker and handed out largest first. Other backends (and
+``batch_size = 1``) run one run per task.
+
+Failures never lose a row: a run that diverges is a row with its status, an exception in a
+worker is an ``error`` row with a one-line message, a worker process that dies has its
+runs retried (split one per task) and, after ``MAX_ATTEMPTS``, reported as ``error``.
+SIGINT: the first stops handing out work, forwards the signal to the local workers and
+waits for the runs in flight (they stop at their next block with status ``interrupted``,
+which a rerun runs again; on Dask, tasks not yet started are cancelled and running ones
+finish); the second abandons them. Exit status 130.
+
+Every run leaves an MCAP log ``OUT/logs/<index>-<key>.mcap``; the sweep writes
+``OUT/results.csv``, ``OUT/results.jsonl`` and summary figures ``OUT/plots/*.png``
+(``harness.sweepplots``). With Dask, workers write logs to the same path on their own
+machine (use a shared file system for a remote cluster).
+"""
+
+from __future__ import annotations
+
+import collections
+import concurrent.futures as cf
+import dataclasses
+import math
+import multiprocessing
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+from harness import runlog, sweepspec, sweeptable
+from harness.errors import HarnessError, InputError
+
+MAX_ATTEMPTS = 3
+"""Tries of a run whose worker process died (a crash that repeats is the run's, not bad luck)."""
+TASKS_PER_WORKER = 4
+"""Chunks per worker: enough that unequal chunks (timesteps differ) balance at the end."""
+MIN_CHUNK = 16
+"""Fewest simulations per batch when a group has that many (below, Python's per-batch-step
+cost is no longer small against the batch's step)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class RunItem:
+    """What a worker needs to run one point (plain data: it crosses process boundaries)."""
+
+    index: int
+    key: str
+    values: dict
+    overrides: tuple
+
+
+@dataclasses.dataclass(frozen=True)
+class Task:
+    """Runs a worker executes together (one batch, or one run)."""
+
+    base: str
+    backend: str
+    duration: float | None
+    runs: tuple
+    batched: bool
+    threads: int
+    log_dir: str
+    collect: tuple
+    cost: float
+    """Estimated work (simulation steps) for largest-first ordering."""
+    attempt: int = 1
+
+
+def log_file(log_dir: str, item: RunItem) -> Path:
+    return Path(log_dir) / f"{item.index:05d}-{item.key}.mcap"
+
+
+def _row(item: RunItem, status: str, message: str, *, t_end=None, steps=None, wall=None, log=None,
+         metrics: dict | None = None, collect=(), final: bool = True) -> dict:
+    row = {"index": item.index, "key": item.key, **item.values, "status": status, "message": message,
+           "t_end": t_end, "steps": steps, "wall_time": wall, "log": log}
+    if metrics is not None:
+        row.update(sweeptable.flatten_metrics(metrics, collect))
+    row["final"] = final
+    return row
+
+
+def _result_row(item: RunItem, result, collect) -> dict:
+    return _row(item, result.status, result.message, t_end=result.t_end, steps=result.steps,
+                wall=result.metrics.get("wall_time"), log=result.log, metrics=result.metrics, collect=collect,
+                final=result.status != "interrupted")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if isinstance(exc, HarnessError) else f"{type(exc).__name__}: {text}"
+
+
+def error_row(item: RunItem, exc: BaseException, *, final: bool = True) -> dict:
+    return _row(item, "error", _one_line(exc), final=final)
+
+
+_STOP: str | None = None
+"""Set in a worker by SIGINT outside a run (a run's own handler, runner.Interrupt, stops the run)."""
+
+
+def _interrupted(item: RunItem) -> dict:
+    return _row(item, "interrupted", f"{_STOP} before the run started", final=False)
+
+
+def execute(task: Task) -> list[dict]:
+    """Runs a task in a worker; every run gives a row, whatever happens to it."""
+    from harness import batch_backend, runner, scenario
+
+    rows, ready = [], []
+    for item in task.runs:
+        try:
+            ready.append((item, scenario.load(task.base, list(item.overrides), task.duration)))
+        except Exception as exc:  # noqa: BLE001 - becomes the run's error row
+            rows.append(error_row(item, exc))
+    if _STOP:
+        return rows + [_interrupted(item) for item, _ in ready]
+    if task.batched and len(ready) > 1:
+        try:
+            results = batch_backend.run_batch([sc for _, sc in ready], nthread=task.threads, keep_records=False,
+                                              log_files=[log_file(task.log_dir, item) for item, _ in ready])
+        except Exception:  # noqa: BLE001 - one by one below, so each run reports its own error
+            pass
+        else:
+            return rows + [_result_row(item, r, task.collect) for (item, _), r in zip(ready, results)]
+    for item, sc in ready:
+        if _STOP:
+            rows.append(_interrupted(item))
+            continue
+        try:
+            result = runner.run(sc, task.backend, log_file=log_file(task.log_dir, item))
+        except Exception as exc:  # noqa: BLE001
+            rows.append(error_row(item, exc))
+        else:
+            rows.append(_result_row(item, result, task.collect))
+    return rows
+
+
+def plan(spec: sweepspec.SweepSpec, todo: list, workers: int, log_dir: Path) -> list[Task]:
+    """Tasks for the runs to do, largest first.
+
+    Args:
+      todo: (Run, Scenario) pairs.
+    """
+    from harness import batch_backend
+
+    def item(run, sc) -> RunItem:
+        return RunItem(run.index, run.key, dict(run.values), tuple(spec.overrides(run)))
+
+    def steps(sc) -> float:
+        return sc.duration / sc.timestep
+
+    common = dict(base=spec.base, backend=spec.backend, duration=spec.duration, threads=spec.batch_threads,
+                  log_dir=str(log_dir), collect=spec.collect)
+    tasks = []
+    if spec.backend == "engine" and spec.batch_size > 1:
+        groups = collections.defaultdict(list)
+        for run, sc in todo:
+            groups[batch_backend.group_key(sc)].append((run, sc))
+        chunk = min(spec.batch_size, max(MIN_CHUNK, math.ceil(len(todo) / (TASKS_PER_WORKER * workers))))
+        for members in groups.values():
+            n = math.ceil(len(members) / chunk)
+            for k in range(n):
+                part = members[k * len(members) // n:(k + 1) * len(members) // n]
+                tasks.append(Task(runs=tuple(item(r, s) for r, s in part), batched=True,
+                                  cost=len(part) * steps(part[0][1]), **common))
+    else:
+        for run, sc in todo:
+            tasks.append(Task(runs=(item(run, sc),), batched=False, cost=steps(sc), **common))
+    tasks.sort(key=lambda t: -t.cost)
+    return tasks
+
+
+def _worker_init() -> None:
+    # A run in flight sees SIGINT through runner.Interrupt (installed around each run) and
+    # stops at its next block; outside a run, SIGINT marks the worker so that it starts no
+    # further run (execute returns ``interrupted`` rows for them).
+    signal.signal(signal.SIGINT, _worker_sigint)
+
+
+def _worker_sigint(signum, _frame) -> None:
+    global _STOP
+    _STOP = signal.Signals(signum).name
+
+
+class _Local:
+    """A process pool (forkserver where available: no threads or numba state are forked)."""
+
+    def __init__(self, workers: int):
+        methods = multiprocessing.get_all_start_methods()
+        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
+        if ctx.get_start_method() == "forkserver":
+            ctx.set_forkserver_preload(["harness.sweep", "harness.batch_backend"])
+        self.workers = workers
+        self._ctx = ctx
+        self.pool = self._new()
+
+    def _new(self):
+        return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx, initializer=_worker_init)
+
+    def submit(self, task):
+        return self.pool.submit(execute, task)
+
+    def restart(self):
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        self.pool = self._new()
+
+    def _workers(self):
+        # concurrent.futures has no public handle on its processes; without them an
+        # interrupt could not reach runs in flight when only this process got the signal.
+        return list((getattr(self.pool, "_processes", None) or {}).values())
+
+    def interrupt(self):
+        """Forwards SIGINT to the workers (first interrupt): runs in flight stop at their next block."""
+        for p in self._workers():
+            try:
+                os.kill(p.pid, signal.SIGINT)
+            except (OSError, TypeError):
+                pass
+
+    def abandon(self):
+        """Stops the worker processes now (second interrupt)."""
+        for p in self._workers():
+            p.terminate()
+        self.pool.shutdown(wait=False, cancel_futures=True)
+
+    def close(self):
+        self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _Dask:
+    """A Dask cluster used as a concurrent.futures Executor (``Client.get_executor``)."""
+
+    def __init__(self, address: str):
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise InputError('the Dask scheduler needs dask: pip install ".[cluster]"') from None
+        try:
+            self.client = Client(address, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {address}: {_one_line(exc)}") from None
+        self.pool = self.client.get_executor(pure=False)
+        self.workers = max(1, sum(w.get("nthreads", 1) for w in self.client.scheduler_info()["workers"].values()))
+
+    def submit(self, task):
+        return self.pool.submit(execute, task)
+
+    def restart(self):
+        pass
+
+    def interrupt(self):
+        """Remote workers cannot be signalled: cancelled tasks do not start, running ones finish."""
+
+    def abandon(self):
+        self.close()
+
+    def close(self):
+        try:
+            self.pool.shutdown(wait=False)
+        finally:
+            self.client.close()
+
+
+class _Sigint:
+    """First SIGINT sets ``flag``; the second raises KeyboardInterrupt (main thread only)."""
+
+    def __init__(self):
+        self.flag = False
+        self._old = None
+
+    def __enter__(self):
+        try:
+            self._old = signal.signal(signal.SIGINT, self._handle)
+        except ValueError:
+            self._old = None
+        return self
+
+    def _handle(self, *_):
+        if self.flag:
+            raise KeyboardInterrupt
+        self.flag = True
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+        return False
+
+
+def _warm_up(spec: sweepspec.SweepSpec, scenarios: list) -> None:
+    """Compiles (or loads) the backend's kernels once here, so that the workers load them from
+    numba's cache instead of each compiling them at the same time."""
+    import dataclasses as dc
+
+    from harness import batch_backend, runner
+
+    if spec.backend == "engine" and spec.batch_size > 1:
+        batch_backend.warm_up()
+    sc = scenarios[0]
+    try:
+        runner.run(dc.replace(sc, duration=2 * sc.control_period, log_enabled=False), spec.backend)
+    except HarnessError:
+        pass  # only compiling matters here; the run itself is one of the sweep's
+
+
+def run_sweep(spec: sweepspec.SweepSpec, out: Path, *, workers: int | None = None, scheduler: str | None = None,
+              progress=None) -> dict:
+    """Runs (or resumes) a sweep into ``out``; returns the summary (see ``cli_main``).
+
+    Args:
+      workers: local worker processes (default: the spec's, else ``os.cpu_count()``).
+      scheduler: Dask scheduler address (default: the spec's; None: local pool).
+      progress: called with (rows done, rows to do) after each task.
+    """
+    out = Path(out).resolve()  # log paths in the table (and on Dask workers) do not depend on a cwd
+    t0 = time.perf_counter()
+    runs = spec.runs()
+    scenarios = sweepspec.validate(spec, runs)
+    t_valid = time.perf_counter() - t0
+    out.mkdir(parents=True, exist_ok=True)
+    log_dir = out / "logs"
+    log_dir.mkdir(exist_ok=True)
+    jsonl = out / "results.jsonl"
+    previous = sweeptable.read_rows(jsonl)
+    finished = {k for k, r in previous.items() if r.get("final", True)}
+    todo = [(run, sc) for run, sc in zip(runs, scenarios) if run.key not in finished]
+    scheduler = scheduler or spec.scheduler
+    executed, interrupted = 0, False
+    t1 = time.perf_counter()
+    n_workers = None
+    if todo:
+        ex = _Dask(scheduler) if scheduler else _Local(workers or spec.workers or sweepspec.default_workers())
+        _warm_up(spec, scenarios)
+        n_workers = ex.workers
+        tasks = plan(spec, todo, ex.workers, log_dir)
+        try:
+            with sweeptable.Appender(jsonl) as sink, _Sigint() as stop:
+                executed, interrupted = _drive(ex, tasks, sink, stop, len(todo), progress)
+        except KeyboardInterrupt:
+            ex.abandon()
+            interrupted = True
+        else:
+            ex.close()
+    t_run = time.perf_counter() - t1
+    rows = sweeptable.read_rows(jsonl)
+    keys = {run.key for run in runs}
+    table = [r for k, r in rows.items() if k in keys]
+    csv_path, jsonl_path = sweeptable.write_tables(out, table, [p.key for p in spec.params])
+    figures = []
+    if spec.plots and table:
+        from harness import sweepplots
+
+        figures = [str(p) for p in sweepplots.figures(spec, table, out / "plots")]
+    counts = collections.Counter(r["status"] for r in table)
+    return {"spec": spec.name, "out": str(out), "runs": len(runs), "skipped": len(runs) - len(todo),
+            "executed": executed, "missing": len(runs) - len(table), "interrupted": interrupted,
+            "status": {s: counts.get(s, 0) for s in sweeptable.STATUSES},
+            "scheduler": scheduler, "workers": n_workers, "validate_time": t_valid, "run_time": t_run,
+            "wall_time": time.perf_counter() - t0, "results_csv": str(csv_path), "results_jsonl": str(jsonl_path),
+            "figures": figures}
+
+
+def _drive(ex, tasks: list[Task], sink, stop: _Sigint, n_todo: int, progress) -> tuple[int, bool]:
+    """Submits the tasks, writes rows as tasks return; returns (runs executed, interrupted)."""
+    futures = {ex.submit(t): t for t in tasks}
+    pending = set(futures)
+    executed, cancelled, any_interrupted = 0, False, False
+    while pending:
+        if stop.flag and not cancelled:
+            for f in pending:
+                f.cancel()
+            ex.interrupt()
+            cancelled = True
+        done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+        retry = []
+        for f in done:
+            task = futures.pop(f)
+            if f.cancelled():
+                continue
+            try:
+                rows = f.result()
+            except cf.process.BrokenProcessPool as exc:
+                rows = _lost(task, exc, retry, cancelled)
+            except cf.CancelledError:
+                continue
+            except Exception as exc:  # noqa: BLE001 - a scheduler's own failure (e.g. KilledWorker)
+                rows = [error_row(item, exc) for item in task.runs]
+            for row in rows:
+                sink.write(row)
+            executed += sum(1 for r in rows if r["status"] != "interrupted")
+            any_interrupted = any_interrupted or any(r["status"] == "interrupted" for r in rows)
+            if progress:
+                progress(executed, n_todo)
+        if retry:
+            ex.restart()
+            # every future of a broken pool fails; resubmit what has not come back yet
+            for f in list(pending):
+                retry.append(futures.pop(f))
+            pending = set()
+            for t in retry:
+                nf = ex.submit(t)
+                futures[nf] = t
+                pending.add(nf)
+    return executed, stop.flag or any_interrupted
+
+
+def _lost(task: Task, exc: BaseException, retry: list, cancelled: bool) -> list[dict]:
+    """A task whose worker process died: retried one run per task, or error rows after MAX_ATTEMPTS."""
+    if task.attempt >= MAX_ATTEMPTS or cancelled:
+        why = f"the worker process died running this run ({task.attempt} tries): {_one_line(exc)}"
+        return [_row(item, "error", why, final=not cancelled) for item in task.runs]
+    for item in task.runs:
+        retry.append(dataclasses.replace(task, runs=(item,), batched=False, cost=task.cost / len(task.runs),
+                                         attempt=task.attempt + 1))
+    return []
+
+
+def default_out(spec: sweepspec.SweepSpec) -> Path:
+    """``<log dir>/sweeps/<spec name>`` (``$HARNESS_LOG_DIR`` or ``logs/``)."""
+    return runlog.default_dir() / "sweeps" / spec.name
+
+
+def cli_main(args) -> int:
+    """``harness sweep``: prints a summary (or ``--json``); exit 0 done, 1 error rows, 130 interrupted."""
+    import json
+
+    spec = sweepspec.load(args.spec)
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {args.workers}")
+    out = Path(args.out) if args.out else default_out(spec)
+    update = None
+    if sys.stderr.isatty() and not args.json:
+        def update(done, total):
+            sys.stderr.write(f"\r{done}/{total} runs")
+            sys.stderr.flush()
+    summary = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler, progress=update)
+    if update:
+        sys.stderr.write("\r" + " " * 30 + "\r")
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        st = ", ".join(f"{k} {v}" for k, v in summary["status"].items() if v)
+        where = f"Dask at {summary['scheduler']}" if summary["scheduler"] else f"{summary['workers'] or 0} local workers"
+        print(f"sweep {summary['spec']}: {summary['runs']} runs ({summary['skipped']} already done, "
+              f"{summary['executed']} run now on {where}) in {summary['wall_time']:.1f} s: {st}")
+        print(f"  results {summary['results_csv']}, {summary['results_jsonl']}")
+        if summary["figures"]:
+            print(f"  figures {Path(summary['figures'][0]).parent}/ ({len(summary['figures'])})")
+        if summary["interrupted"]:
+            print("  interrupted: rerun the same command to finish the remaining runs")
+    if summary["interrupted"]:
+        return 130
+    return 1 if summary["status"]["error"] or summary["missing"] else 0

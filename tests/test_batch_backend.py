@@ -1,0 +1,99 @@
+"""The batched engine backend gives bit-identical results to the one-by-one engine backend."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from harness import batch_backend, runner, scenario
+from harness.mcaplog import read_log
+
+TIMING = ("wall_time", "steps_per_second")  # measured, not computed: the only metrics allowed to differ
+
+
+def load(name, *sets, duration=0.02):
+    return scenario.load(name, ["logging.rate_hz=2000", *sets], duration)
+
+
+def assert_same(one, batched):
+    """Records, metrics (all but timing), status, message, final state and events: equal bit for bit."""
+    assert (one.status, one.message, one.t_end, one.steps) == (batched.status, batched.message, batched.t_end,
+                                                               batched.steps)
+    assert one.records.shape == batched.records.shape
+    assert np.array_equal(one.records, batched.records, equal_nan=True)
+    strip = lambda m: {k: v for k, v in m.items() if k not in TIMING}  # noqa: E731
+    assert strip(one.metrics) == strip(batched.metrics)
+    for k in one.final_state:
+        assert np.array_equal(one.final_state[k], batched.final_state[k], equal_nan=True), k
+    assert one.events == batched.events
+
+
+GROUPS = {
+    # gains (completed and |u|-guard divergence in one batch), mass mismatch as per-simulation
+    # body_mass, sensor noise (true output differs from the measured one)
+    "arm-gains-mass-noise": [load("arm-nfctsm", f"controller.epsilon={e}", f"disturbance.mismatch.mass_scale={m}",
+                                  f"disturbance.sensor_noise.q_std={q}")
+                             for e, m, q in [(0.002, 1.0, 0.0), (0.05, 1.3, 0.0), (0.0005, 0.77, 0.0),
+                                             (0.01, [0.9, 1.1], 1e-4)]],
+    # the law's boundary, a held input (control period 2 h) and per-link mass factors
+    "arm-boundary-held": [load("arm-nfctsm", "simulation.timestep=1e-3", "simulation.control_period=2e-3",
+                               "logging.rate_hz=500",
+                               f"controller.epsilon={e}", f"disturbance.mismatch.mass_scale={m}", duration=0.5)
+                          for e, m in [(0.002, 1.0), (0.05, [1.2, 0.8]), (1.0, 1.0)]],
+    # multisine + bias disturbance, payload mismatch (structural: the group's compiled model)
+    "arm-disturbed": [load("arm-nfctsm-disturbed", f"disturbance.amplitude={a}") for a in (0.0, 2.0, [1.0, 3.0])],
+    # a MuJoCo warning (the engine resets its state): huge steps with the |u| guard off
+    "arm-warning": [load("arm-computed-torque", "simulation.timestep=0.2", "simulation.u_guard=1e300",
+                         "logging.rate_hz=5",
+                         f"controller.kp={k}", duration=20.0) for k in (100.0, 1e8)],
+    # the other model and a funnel law
+    "car-funnel": [load("car-funnel-blr2018", "simulation.timestep=1e-4", f"disturbance.mismatch.mass_scale={m}",
+                        duration=0.05) for m in (1.0, 1.5)],
+}
+
+
+@pytest.mark.parametrize("name", GROUPS)
+def test_batched_runs_equal_one_by_one_runs_bit_for_bit(name):
+    scs = GROUPS[name]
+    assert len({batch_backend.group_key(sc) for sc in scs}) == 1
+    batched = batch_backend.run_batch(scs)
+    for sc, b in zip(scs, batched):
+        assert_same(runner.run(dataclasses.replace(sc, log_enabled=False)), b)
+    if name == "arm-gains-mass-noise":
+        assert [b.status for b in batched] == ["completed", "completed", "diverged", "completed"]
+    if name == "arm-boundary-held":
+        assert {b.status for b in batched} >= {"boundary", "completed"}
+    if name == "arm-warning":
+        assert any("MuJoCo warning" in b.message for b in batched)
+
+
+def test_non_persistent_batch_and_threads_give_the_same_results():
+    scs = GROUPS["arm-gains-mass-noise"]
+    ref = batch_backend.run_batch(scs)
+    for kwargs in ({"persistent": False}, {"nthread": 2}):
+        for a, b in zip(ref, batch_backend.run_batch(scs, **kwargs)):
+            assert_same(a, b)
+
+
+def test_batched_logs_carry_the_mjcf_the_one_by_one_run_compiles(tmp_path):
+    """The log's model.xml is what runner.run compiles, so replay --verify re-runs it exactly."""
+    scs = [load("arm-nfctsm", f"disturbance.mismatch.mass_scale={m}") for m in (1.0, [1.1, 0.7])]
+    batched = batch_backend.run_batch(scs, log_files=[tmp_path / "b0.mcap", tmp_path / "b1.mcap"])
+    for k, (sc, b) in enumerate(zip(scs, batched)):
+        one = runner.run(sc, log_file=tmp_path / f"o{k}.mcap")
+        lb, lo = read_log(b.log), read_log(one.log)
+        assert lb.attachments == lo.attachments
+        for topic in lo.channels:
+            for field, arr in lo.channels[topic].items():
+                assert np.array_equal(arr, lb.channels[topic][field], equal_nan=True), (topic, field)
+
+
+def test_group_key_separates_what_needs_another_compiled_model():
+    a = load("arm-nfctsm", "controller.epsilon=0.01", "disturbance.mismatch.mass_scale=1.2")
+    b = load("arm-nfctsm", "controller.epsilon=0.02", "disturbance.sensor_noise.q_std=0.001")
+    assert batch_backend.group_key(a) == batch_backend.group_key(b)
+    for other in (load("arm-nfctsm", "simulation.timestep=1e-5"), load("arm-nfctsm", "simulation.integrator='RK4'"),
+                  load("arm-nfctsm", "disturbance.mismatch.payload_mass=0.1"), load("arm-nfctsm", duration=0.03)):
+        assert batch_backend.group_key(other) != batch_backend.group_key(a)
+    with pytest.raises(Exception, match="share one compiled model"):
+        batch_backend.run_batch([a, load("arm-nfctsm", "simulation.timestep=1e-5")])
