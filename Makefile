@@ -4,12 +4,12 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: setup main reproduce validate test bench clean
+.PHONY: setup main reproduce validate test bench reliability clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet -e '.[test,cluster]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -33,6 +33,11 @@ bench: $(STAMP)
 	$(BIN)/python bench/engine_bench.py
 	$(BIN)/python bench/logging_bench.py
 	$(BIN)/python bench/log_bench.py
+
+# Reliability campaigns (docs/reliability.md): bad inputs, faults, determinism, load; one
+# figure per row. ~20 min on the 2-core VM; RELIABILITY_ARGS="--quick" or "--rows mjcf,sigkill".
+reliability: $(STAMP)
+	$(BIN)/python tests/reliability/reliability_campaigns.py $(RELIABILITY_ARGS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -21,10 +21,10 @@ LAWS = {
 
 def get(name: str) -> ModuleType:
     """The module of a registered law."""
-    if name not in LAWS:
+    if not isinstance(name, str) or name not in LAWS:
         import difflib
 
-        near = difflib.get_close_matches(name, list(LAWS), n=1)
+        near = difflib.get_close_matches(str(name), list(LAWS), n=1)
         hint = f"; did you mean {near[0]!r}?" if near else ""
         raise InputError(f"unknown controller law {name!r} (known: {', '.join(LAWS)}){hint}")
     return importlib.import_module(LAWS[name])

@@ -28,20 +28,44 @@ import numpy as np
 from harness.errors import InvalidParameter
 
 
-def check_range(name: str, value, low: float, high: float, *, low_open=True, high_open=True) -> None:
-    """Raises InvalidParameter unless every element of ``value`` lies in the interval."""
-    arr = np.atleast_1d(np.asarray(value, dtype=float))
+def _numbers(name: str, value, per_output: bool) -> np.ndarray:
+    """``value`` as a float array: one real number, or (``per_output``) a flat list/tuple/array
+    of them. Strings, booleans, tables and nested lists raise InvalidParameter naming ``name``."""
+    def real(v):
+        return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+    if real(value):
+        items = [value]
+    elif per_output and (isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim == 1)):
+        items = list(value)
+    else:
+        items = None
+    if items is None or not all(real(v) for v in items):
+        want = "a number or a list of numbers (one per output)" if per_output else "a number"
+        shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
+        raise InvalidParameter(f"{name} must be {want}, got {shown}")
+    try:
+        return np.array([float(v) for v in items])
+    except OverflowError:  # an integer beyond float range
+        raise InvalidParameter(f"{name} must lie in a finite range, got {value!r}") from None
+
+
+def check_range(name: str, value, low: float, high: float, *, low_open=True, high_open=True,
+                per_output=False) -> None:
+    """Raises InvalidParameter unless ``value`` is a number (``per_output``: or a list of
+    numbers) and every element lies in the interval."""
+    arr = _numbers(name, value, per_output)
     lo_ok = arr > low if low_open else arr >= low
     hi_ok = arr < high if high_open else arr <= high
     if arr.size == 0 or not np.all(np.isfinite(arr)) or not np.all(lo_ok & hi_ok):
         lb = "(" if low_open else "["
         hb = ")" if high_open else "]"
-        shown = value if np.ndim(value) == 0 else list(np.asarray(value, dtype=float))
+        shown = value if np.ndim(value) == 0 else arr.tolist()
         raise InvalidParameter(f"{name} must lie in {lb}{low:g}, {high:g}{hb}, got {shown!r}")
 
 
-def positive(name: str, value) -> None:
-    check_range(name, value, 0.0, math.inf)
+def positive(name: str, value, *, per_output=False) -> None:
+    check_range(name, value, 0.0, math.inf, per_output=per_output)
 
 
 def per_output(value, ny: int, name: str) -> np.ndarray:

@@ -30,8 +30,8 @@ class Params(BandParams):
     """Derivative gain K_d [1/s], > 0."""
 
     def __post_init__(self):
-        positive("kp", self.kp)
-        positive("kd", self.kd)
+        positive("kp", self.kp, per_output=True)
+        positive("kd", self.kd, per_output=True)
         self._check_band()
 
     def as_array(self, ny: int) -> np.ndarray:

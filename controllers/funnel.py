@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from controllers.band import BandParams
-from controllers.base import check_range, positive
+from controllers.base import positive
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -31,7 +31,11 @@ class FunnelParams(BandParams):
 
     def __post_init__(self):
         positive("psi0", self.psi0)
-        check_range("psi_inf", self.psi_inf, 0.0, self.psi0, high_open=False)
+        positive("psi_inf", self.psi_inf)
+        if not self.psi_inf <= self.psi0:
+            from harness.errors import InvalidParameter
+
+            raise InvalidParameter(f"psi_inf must not exceed psi0 (psi_inf = {self.psi_inf!r}, psi0 = {self.psi0!r})")
         positive("decay", self.decay)
         self._check_band()
 

@@ -67,7 +67,7 @@ class Params(BandParams):
 
     def __post_init__(self):
         for name in ("k1", "k2", "k3", "k4"):
-            positive(name, getattr(self, name))
+            positive(name, getattr(self, name), per_output=True)
         check_range("gamma1", self.gamma1, 0.5, 1.0)
         check_range("gamma2", self.gamma2, 0.0, 1.0)
         for name in ("p1", "p2", "epsilon"):

@@ -322,7 +322,8 @@ class RunLogWriter:
             self._t_max = max(self._t_max, t)
 
     def metadata(self, name: str, record: dict) -> None:
-        """Adds an MCAP metadata record, written to disk at once.
+        """Adds an MCAP metadata record, written to disk at once, after everything written before
+        it (the chunk in progress is closed first).
 
         Args:
             name: unique per log (e.g. ``"run"``, ``"result"``).
@@ -341,6 +342,10 @@ class RunLogWriter:
         except (ValueError, AttributeError) as e:
             raise LogError(f"{self.path}: metadata {name!r}: {e}") from None
         with self._guard(f"write metadata {name!r}"):
+            # The chunk in progress goes to disk first: a record (the run's status, counts) must
+            # never be on disk ahead of data written before it, or a salvaged log would claim
+            # more than it holds (found by SIGKILL during close).
+            self._mcap.flush()
             self._mcap.add_metadata(name, values)
             self._sink.drain()
             self._sink.fsync()
@@ -359,6 +364,7 @@ class RunLogWriter:
         if not isinstance(data, (bytes, bytearray, memoryview)):
             raise LogError(f"{self.path}: attachment {name!r} data must be bytes, got {type(data).__name__}")
         with self._guard(f"write attachment {name!r}"):
+            self._mcap.flush()  # after everything written before it (see metadata)
             self._mcap.add_attachment(0, int(round(self._t_max * 1e9)), name, media_type, bytes(data))
             self._sink.drain()
             self._sink.fsync()

@@ -243,7 +243,10 @@ def engine_columns(layout: Layout) -> np.ndarray:
 def engine_block(sc: Scenario) -> tuple[int, int, int]:
     """(steps per compiled block, control ticks per log row, rows a block can hold) of the engine loop."""
     h, K = sc.timestep, sc.steps_per_control
-    log_every = max(1, int(round((1.0 / sc.log_rate_hz) / sc.control_period)))
+    # Capped at the run's control ticks (+1: a longer log period still logs t = 0 only), so a
+    # tiny log rate cannot overflow the compiled loop's int64 counter.
+    ticks = int(round(sc.duration / h)) // K + 1
+    log_every = max(1, int(round(min((1.0 / sc.log_rate_hz) / sc.control_period, ticks))))
     block = max(K, int(round(BLOCK_SECONDS / h)) // K * K)
     return block, log_every, block // (K * log_every) + 2
 

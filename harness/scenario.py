@@ -46,6 +46,9 @@ DISTURBANCE_TABLE_DEFAULTS = {**DISTURBANCE_KEYS, "u_max": math.inf}
 SENSOR_NOISE_DEFAULTS = {"q_std": 0.0, "qvel_std": 0.0, "bandwidth": 50.0, "tones": 32, "seed": 0}
 REFERENCE_KEYS = ("kind", "amplitude", "omega", "phase", "offset")
 TOP_TABLES = ("meta", "model", "initial", "reference", "controller", "disturbance", "simulation", "logging")
+MAX_STEPS = 1e12
+"""Most physics steps in one run: the compiled loops count steps in int64, and 1e12 steps is
+weeks of wall time at ~3 us per step; a larger count is a typo, not an experiment."""
 
 
 def _unknown(key: str, valid, where: str):
@@ -60,6 +63,19 @@ def _check_keys(table: dict, valid, where: str):
     for key in table:
         if key not in valid:
             raise _unknown(key, valid, where)
+
+
+def _table(parent: dict, key: str, where: str) -> dict:
+    """``parent[key]`` (default: empty), which must be a TOML table."""
+    value = parent.get(key, {})
+    if not isinstance(value, dict):
+        raise InputError(f"[{where}] must be a table, got {type(value).__name__} {_short(value)}")
+    return value
+
+
+def _short(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _number(value, key: str, *, positive=False, allow_inf=False, allow_none=False):
@@ -174,6 +190,8 @@ def resolve(raw: dict, name: str) -> Scenario:
     """Fills defaults, validates every key and value, compiles the arrays."""
     raw = copy.deepcopy(raw)
     _check_keys(raw, TOP_TABLES, "")
+    for table in TOP_TABLES:
+        _table(raw, table, table)
     meta = raw.get("meta", {})
     _check_keys(meta, ("description", "paper", "choices"), "meta.")
 
@@ -219,8 +237,10 @@ def resolve(raw: dict, name: str) -> Scenario:
 
     # [disturbance]
     dist = dict(raw.get("disturbance", {}))
-    mismatch = dict(dist.pop("mismatch", {}))
-    sensor = dict(dist.pop("sensor_noise", {}))
+    mismatch = dict(_table(dist, "mismatch", "disturbance.mismatch"))
+    sensor = dict(_table(dist, "sensor_noise", "disturbance.sensor_noise"))
+    dist.pop("mismatch", None)
+    dist.pop("sensor_noise", None)
     extra = dist.pop("extra", [])
     _check_keys(dist, DISTURBANCE_TABLE_DEFAULTS, "disturbance.")
     dist = {**DISTURBANCE_TABLE_DEFAULTS, **dist}
@@ -234,10 +254,10 @@ def resolve(raw: dict, name: str) -> Scenario:
     _check_keys(mismatch, mod.VARIANT_KEYS, "disturbance.mismatch.")
     _check_keys(sensor, SENSOR_NOISE_DEFAULTS, "disturbance.sensor_noise.")
     sensor = {**SENSOR_NOISE_DEFAULTS, **sensor}
-    noise = disturbances.compile_sensor_noise(sensor["q_std"], sensor["qvel_std"], float(sensor["bandwidth"]),
-                                              int(sensor["tones"]), int(sensor["seed"]), nv)
-    u_max = np.broadcast_to(np.asarray(u_max_raw, dtype=float), (nu,)).copy()
-    if np.any(np.isnan(u_max)) or np.any(u_max <= 0):
+    noise = disturbances.compile_sensor_noise(sensor["q_std"], sensor["qvel_std"], sensor["bandwidth"],
+                                              sensor["tones"], sensor["seed"], nv)
+    u_max = disturbances.per_dof(u_max_raw, nu, "disturbance.u_max", allow_inf=True)
+    if np.any(u_max <= 0):
         raise InvalidParameter(f"disturbance.u_max must be > 0 (inf: no limit), got {u_max_raw!r}")
 
     # [simulation]
@@ -248,13 +268,20 @@ def resolve(raw: dict, name: str) -> Scenario:
     timestep = _number(sim["timestep"], "simulation.timestep", positive=True)
     period = _number(sim["control_period"], "simulation.control_period", positive=True, allow_none=True)
     period = timestep if period is None else period
+    steps = duration / timestep
+    if not 1 <= steps <= MAX_STEPS:
+        raise InvalidParameter(f"simulation.duration / simulation.timestep must be between 1 and {MAX_STEPS:.0e} "
+                               f"steps, got {steps:.3g} ({duration:g} s / {timestep:g} s)")
     ratio = period / timestep
+    if period > duration:
+        raise InvalidParameter(f"simulation.control_period ({period:g} s) must not exceed simulation.duration "
+                               f"({duration:g} s)")
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
         raise InvalidParameter(f"simulation.control_period ({period:g} s) must be a whole multiple of "
                                f"simulation.timestep ({timestep:g} s)")
     from harness.plant import INTEGRATORS
 
-    if sim["integrator"] not in INTEGRATORS:
+    if not isinstance(sim["integrator"], str) or sim["integrator"] not in INTEGRATORS:
         near = difflib.get_close_matches(str(sim["integrator"]), list(INTEGRATORS), n=1, cutoff=0.3)
         hint = f"; did you mean {near[0]!r}?" if near else ""
         raise InputError(f"simulation.integrator must be one of {', '.join(INTEGRATORS)}, "
@@ -272,6 +299,9 @@ def resolve(raw: dict, name: str) -> Scenario:
     _check_keys(log_t, LOGGING_DEFAULTS, "logging.")
     log = {**LOGGING_DEFAULTS, **log_t}
     rate = _number(log["rate_hz"], "logging.rate_hz", positive=True)
+    if rate * timestep > 1 + 1e-9:
+        raise InvalidParameter(f"logging.rate_hz ({rate:g}) must not exceed one row per physics step "
+                               f"(1 / simulation.timestep = {1 / timestep:g} Hz)")
     if not isinstance(log["enabled"], bool):
         raise InputError(f"logging.enabled must be true or false, got {log['enabled']!r}")
 

@@ -15,10 +15,10 @@ NAMES = ("two_link_arm", "mass_on_car")
 
 def get(name: str) -> ModuleType:
     """The analytic module of a registered model (``models.two_link_arm``, ...)."""
-    if name not in NAMES:
+    if not isinstance(name, str) or name not in NAMES:
         import difflib
 
-        near = difflib.get_close_matches(name, NAMES, n=1)
+        near = difflib.get_close_matches(str(name), NAMES, n=1)
         hint = f"; did you mean {near[0]!r}?" if near else ""
         raise InputError(f"unknown model {name!r} (known: {', '.join(NAMES)}){hint}")
     return importlib.import_module(f"models.{name}")

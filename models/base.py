@@ -63,6 +63,36 @@ def mjcf_xml(model_or_root) -> str:
         return out.read_text()
 
 
+def real_values(value, what: str) -> np.ndarray:
+    """A variant value: one real number or a flat list of them, as a float array (0-d for a
+    number). Strings, booleans, tables and nested lists raise ModelError naming ``what``."""
+    def real(v):
+        return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+    if real(value):
+        items = [value]
+    elif isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim == 1):
+        items = list(value)
+    else:
+        items = None
+    if items is None or not all(real(v) for v in items):
+        shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
+        raise ModelError(f"{what} must be a number or a list of numbers, got {shown}")
+    try:
+        arr = np.array([float(v) for v in items])
+    except OverflowError:  # an integer beyond float range
+        raise ModelError(f"{what} must be finite, got {value!r}") from None
+    return arr.reshape(()) if real(value) else arr
+
+
+def real_number(value, what: str) -> float:
+    """One real number (not a list, bool or string) as a float; ModelError otherwise."""
+    arr = real_values(value, what)
+    if arr.ndim:
+        raise ModelError(f"{what} must be a number, got {value!r}")
+    return float(arr)
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
@@ -119,6 +149,13 @@ def check_common(model: mujoco.MjModel, name: str, joints: tuple[tuple[str, int]
         raise ModelError(f"{name}: joint reference positions (qpos0) must be 0, got {model.qpos0.tolist()}")
     if model.nu != len(actuated):
         raise ModelError(f"{name}: expected {len(actuated)} actuator(s) on {list(actuated)}, got {model.nu}")
+    # The runner applies u through ctrl and assumes qfrc_actuator = u; the dynamics cross-check
+    # never actuates, so force clamps and disabled actuation must be rejected here.
+    if model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_ACTUATION or model.opt.disableactuator:
+        raise ModelError(f"{name}: actuation must not be disabled (<flag actuation> / disableactuator)")
+    if np.any(model.actuator_forcelimited) or np.any(model.jnt_actfrclimited):
+        raise ModelError(f"{name}: actuator forces must not be limited (forcerange / actuatorfrcrange); "
+                         f"actuator limits belong in the scenario (disturbance.u_max)")
     for a, jname in enumerate(actuated):
         aname = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
         jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, jname)
