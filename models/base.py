@@ -203,3 +203,26 @@ def joint_body_sets(model: mujoco.MjModel, joint_names: tuple[str, ...]) -> list
         if owner is not None:
             sets[owner].append(b)
     return sets
+
+
+def mass_scales(mass_scale, bodies: tuple[str, ...], name: str) -> np.ndarray:
+    """``mass_scale`` (scalar or one per body) as one factor per body, shape (len(bodies),).
+
+    Raises:
+      ModelError: wrong length, or a factor that is not positive and finite.
+    """
+    scale = real_values(mass_scale, f"{name}: mass_scale")
+    if scale.ndim == 1 and scale.shape != (len(bodies),):
+        raise ModelError(f"{name}: mass_scale must be one number or {len(bodies)}, got {mass_scale!r}")
+    scale = np.broadcast_to(scale, (len(bodies),))
+    if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+        raise ModelError(f"{name}: mass_scale must be positive and finite, got {mass_scale!r}")
+    return scale
+
+
+def scale_masses(root, bodies: tuple[str, ...], scale) -> None:
+    """Multiplies the inertial masses of ``bodies`` in a PyMJCF tree by ``scale``, in place."""
+    for body_name, s in zip(bodies, scale):
+        body = root.find("body", body_name)
+        if s != 1.0:
+            body.inertial.mass = float(body.inertial.mass) * float(s)

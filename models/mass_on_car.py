@@ -246,21 +246,12 @@ def mass_scales(mass_scale) -> np.ndarray:
     Raises:
       ModelError: a factor that is not positive and finite.
     """
-    scale = base.real_values(mass_scale, f"{NAME}: mass_scale")
-    if scale.ndim == 1 and scale.shape != (len(MASS_SCALE_BODIES),):
-        raise ModelError(f"{NAME}: mass_scale must be one number or {len(MASS_SCALE_BODIES)}, got {mass_scale!r}")
-    scale = np.broadcast_to(scale, (len(MASS_SCALE_BODIES),))
-    if not np.all(np.isfinite(scale)) or np.any(scale <= 0):
-        raise ModelError(f"{NAME}: mass_scale must be positive and finite, got {mass_scale!r}")
-    return scale
+    return base.mass_scales(mass_scale, MASS_SCALE_BODIES, NAME)
 
 
 def scale_masses(root, scale) -> None:
     """Multiplies the masses of ``MASS_SCALE_BODIES`` in a PyMJCF tree by ``scale`` (2,), in place."""
-    for name, s in zip(MASS_SCALE_BODIES, scale):
-        body = root.find("body", name)
-        if s != 1.0:
-            body.inertial.mass = float(body.inertial.mass) * float(s)
+    base.scale_masses(root, MASS_SCALE_BODIES, scale)
 
 
 def build(*, mass_scale: float | tuple[float, float] = 1.0, alpha: float | None = None,
