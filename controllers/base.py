@@ -80,3 +80,18 @@ def per_output(value, ny: int, name: str) -> np.ndarray:
 
 def field_names(params) -> tuple[str, ...]:
     return tuple(f.name for f in dataclasses.fields(params))
+
+
+def no_state_size(ny: int) -> int:
+    """``state_size`` of a law without internal state."""
+    return 0
+
+
+def no_initial_state(ny: int) -> np.ndarray:
+    """``initial_state`` of a law without internal state."""
+    return np.zeros(0)
+
+
+def no_state_names(ny: int) -> dict[str, int]:
+    """``state_names`` of a law without internal state."""
+    return {}

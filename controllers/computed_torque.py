@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from controllers.band import BandParams
-from controllers.base import per_output, positive
+from controllers.base import no_initial_state, no_state_names, no_state_size, per_output, positive
 from controllers.performance import rho
 
 LAW_ID = 4
@@ -39,16 +39,8 @@ class Params(BandParams):
                                np.array(self.band_array(), dtype=float)])
 
 
-def state_size(ny: int) -> int:
-    return 0
-
-
-def initial_state(ny: int) -> np.ndarray:
-    return np.zeros(0)
-
-
-def state_names(ny: int) -> dict[str, int]:
-    return {}
+# No internal state.
+state_size, initial_state, state_names = no_state_size, no_initial_state, no_state_names
 
 
 def signals(ny: int) -> dict[str, int]:

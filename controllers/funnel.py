@@ -15,7 +15,7 @@ import numpy as np
 from numba import njit
 
 from controllers.band import BandParams
-from controllers.base import positive
+from controllers.base import no_initial_state, no_state_names, no_state_size, positive
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -43,16 +43,8 @@ class FunnelParams(BandParams):
         return np.array([self.psi0, self.psi_inf, self.decay, *self.band_array()], dtype=float)
 
 
-def state_size(ny: int) -> int:
-    return 0
-
-
-def initial_state(ny: int) -> np.ndarray:
-    return np.zeros(0)
-
-
-def state_names(ny: int) -> dict[str, int]:
-    return {}
+# A funnel law has no internal state.
+state_size, initial_state, state_names = no_state_size, no_initial_state, no_state_names
 
 
 @njit(cache=True, error_model="numpy")

@@ -135,16 +135,17 @@ def registered() -> dict[str, Path]:
     return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.toml"))}
 
 
-def load_file(path: Path) -> dict:
+def load_file(path: Path, what: str = "scenario") -> dict:
+    """Reads a TOML file (a scenario, or a sweep with ``what="sweep"``); InputError if unreadable."""
     try:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
-        raise InputError(f"scenario file not found: {path}") from None
+        raise InputError(f"{what} file not found: {path}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"scenario {path} is not valid TOML: {exc}") from None
+        raise InputError(f"{what} {path} is not valid TOML: {exc}") from None
     except OSError as exc:
-        raise InputError(f"cannot read scenario {path}: {exc.strerror}") from None
+        raise InputError(f"cannot read {what} {path}: {exc.strerror}") from None
 
 
 def load(name_or_path: str, overrides: list[str] | None = None, duration: float | None = None) -> Scenario:

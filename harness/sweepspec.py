@@ -38,7 +38,6 @@ import itertools
 import json
 import math
 import os
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -322,16 +321,7 @@ def load(path: str | Path) -> SweepSpec:
       InputError: unreadable file, unknown key (nearest suggested), empty grid, bad setting.
     """
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"sweep file not found: {path}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"sweep {path} is not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise InputError(f"cannot read sweep {path}: {exc.strerror}") from None
-    return parse(raw, path)
+    return parse(scenario.load_file(path, "sweep"), path)
 
 
 def parse(raw: dict, path: Path | None = None) -> SweepSpec:
