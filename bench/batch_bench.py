@@ -26,30 +26,35 @@ import numpy as np
 from numba import njit
 
 from harness import batch_backend, closedloop as cl, runner, scenario
+from harness.views import borrow, row
 
 
 @njit(cache=True, error_model="numpy")
-def _controller_only(nstep, h, K, nsig, model_id, mpar, law_id, lpar, ref, noise, u_max, qpos, qvel, z, u, u_prev,
-                     per, glob, rho_T, t_final):
-    """The law's arithmetic per simulation at every control step (step % K == 0), without the engine."""
-    nsim, nv = qpos.shape
+def _controller_only(nstep, h, K, model_id, mpar, law_id, lpar, ref, noise, u_max, qpos, qvel, z, u, u_prev,
+                     per, glob, rho_T, t_final, work):
+    """The law's arithmetic per simulation at every control step (step % K == 0), without the engine.
+
+    Every array is a borrowed view (``harness.views``), as in ``batch_backend.pre_step``, so
+    this times the arithmetic, not numba's reference counting; ``work`` is the caller's scratch.
+    """
+    nsim = qpos.shape[0]
     ny = ref.shape[0]
     nz = z.shape[1]
-    meas = np.empty(2 * nv)
-    y, ydot, yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny)
-    f, e = np.empty(ny), np.empty(ny)
-    binv = np.empty((u.shape[1], ny))
-    zdot = np.empty(nz)
-    sg = np.empty(nsig)
+    mpar, lpar, ref, noise, u_max = borrow(mpar), borrow(lpar), borrow(ref), borrow(noise), borrow(u_max)
+    meas, y, ydot, yd, yd1, yd2, f, e = (borrow(work[0]), borrow(work[1]), borrow(work[2]), borrow(work[3]),
+                                         borrow(work[4]), borrow(work[5]), borrow(work[6]), borrow(work[7]))
+    binv, zdot, sg = borrow(work[8]), borrow(work[9]), borrow(work[10])
     acc = 0.0
     for k in range(0, nstep, K):
         t = k * h
         for s in range(nsim):
-            m = cl.controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, qpos[s], qvel[s], z[s],
-                                   meas, y, ydot, yd, yd1, yd2, f, binv, u[s], zdot, sg)
+            u_s = row(u, s)
+            m = cl.controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, row(qpos, s), row(qvel, s),
+                                   row(z, s), meas, y, ydot, yd, yd1, yd2, f, binv, u_s, zdot, sg)
             for i in range(ny):
                 e[i] = y[i] - yd[i]
-            cl.metrics_update(per[s], glob[s], t, K * h, e, sg[sg.shape[0] - 1], rho_T, u[s], u_prev[s], t_final)
+            cl.metrics_update(row(per, s), row(glob, s), t, K * h, e, sg[sg.shape[0] - 1], rho_T, u_s, row(u_prev, s),
+                              t_final)
             for j in range(nz):
                 z[s, j] += K * h * zdot[j]
             acc += m
@@ -106,12 +111,14 @@ def main():
         fixed = (cl.MODEL_IDS[base.model], nominal.params.as_array(), base.law.LAW_ID, base.law_params.as_array(ny),
                  base.reference, base.noise, base.u_max)
         nsig = sum(base.law.signals(ny).values())
+        work = (np.empty(2 * model.nv), *(np.empty(ny) for _ in range(7)), np.empty((model.nu, ny)),
+                np.empty(z.shape[1]), np.empty(nsig))
         K = base.steps_per_control
-        _controller_only(2, base.timestep, K, nsig, *fixed, qpos[:2], qvel[:2], z[:2].copy(), u[:2].copy(), u_prev[:2].copy(),
-                         per[:2].copy(), glob[:2].copy(), 0.01, 1.0)
+        _controller_only(2, base.timestep, K, *fixed, qpos[:2], qvel[:2], z[:2].copy(), u[:2].copy(),
+                         u_prev[:2].copy(), per[:2].copy(), glob[:2].copy(), 0.01, 1.0, work)
         t0 = time.perf_counter()
-        _controller_only(args.steps, base.timestep, K, nsig, *fixed, qpos, qvel, z, u, u_prev, per, glob,
-                         float(base.law_params.rho_T), 0.9 * duration)
+        _controller_only(args.steps, base.timestep, K, *fixed, qpos, qvel, z, u, u_prev, per, glob,
+                         float(base.law_params.rho_T), 0.9 * duration, work)
         best_ctrl = min(best_ctrl, time.perf_counter() - t0)
 
     n = args.nsim * args.steps

@@ -43,6 +43,7 @@ from harness import runlog, runner
 from harness.errors import InputError
 from harness.plant import load_plant, variant_root
 from harness.scenario import Scenario
+from harness.views import head, row
 
 ENGINE_ERROR = max(eb.STATUS_TEXT) + 1
 """Stop code of a simulation MuJoCo raised an error in (``mju_error``; the batch keeps its state)."""
@@ -148,13 +149,17 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
                 running[s] = 0
                 continue
         if control:
-            cl.forces_eval(bias[s], fsteps[s, :n_fsteps[s]], tones[s, :n_tones[s]], t, dist[s])
+            # Per-simulation rows as borrowed views (harness.views: no reference counting).
+            dist_s = row(dist, s)
+            cl.forces_eval(row(bias, s), head(fsteps, s, n_fsteps[s]), head(tones, s, n_tones[s]), t, dist_s)
             for j in range(nv):
-                applied[s, j] = dist[s, j]
+                applied[s, j] = dist_s[j]
             if step % K == 0:
-                m = cl.controller_eval(model_id, mpar[s], law_id, lpar[s], ref[s], noise[s, :n_noise[s]], u_max[s],
-                                       t, qpos[s], qvel[s], z[s], meas[s], y[s], ydot[s], yd[s], yd1[s], yd2[s],
-                                       f[s], binv[s], u[s], zdot[s], sg[s])
+                y_s, ydot_s, yd_s, u_s, zdot_s = row(y, s), row(ydot, s), row(yd, s), row(u, s), row(zdot, s)
+                m = cl.controller_eval(model_id, row(mpar, s), law_id, row(lpar, s), row(ref, s),
+                                       head(noise, s, n_noise[s]), row(u_max, s), t, row(qpos, s), row(qvel, s),
+                                       row(z, s), row(meas, s), y_s, ydot_s, yd_s, row(yd1, s), row(yd2, s),
+                                       row(f, s), row(binv, s), u_s, zdot_s, row(sg, s))
                 margin[s] = m
                 band = sg[s, nsig - 1]
                 if m <= 0.0:
@@ -164,12 +169,12 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
                 finite = True
                 code = eb.OK
                 for a in range(nu):
-                    if not np.isfinite(u[s, a]):
+                    if not np.isfinite(u_s[a]):
                         finite = False
-                    elif abs(u[s, a]) > u_guard[s]:
+                    elif abs(u_s[a]) > u_guard[s]:
                         code = eb.GUARD
                 for j in range(nz):
-                    if not np.isfinite(zdot[s, j]):
+                    if not np.isfinite(zdot_s[j]):
                         finite = False
                 if not finite:
                     code = eb.NONFINITE
@@ -177,20 +182,23 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
                     status[s] = code
                     running[s] = 0
                     continue
+                yt_s, ydt_s, e_s = row(yt, s), row(ydt, s), row(e, s)
                 if true_out[s]:
-                    cl.plant_output(model_id, tpar[s], qpos[s], qvel[s], yt[s], ydt[s], ft[s], binvt[s])
+                    cl.plant_output(model_id, row(tpar, s), row(qpos, s), row(qvel, s), yt_s, ydt_s, row(ft, s),
+                                    row(binvt, s))
                 else:
                     for i in range(ny):
-                        yt[s, i] = y[s, i]
-                        ydt[s, i] = ydot[s, i]
+                        yt_s[i] = y_s[i]
+                        ydt_s[i] = ydot_s[i]
                 for i in range(ny):
-                    e[s, i] = yt[s, i] - yd[s, i]
-                cl.metrics_update(per[s], glob[s], t, K * h, e[s], band, rho_T[s], u[s], u_prev[s], t_final[s])
+                    e_s[i] = yt_s[i] - yd_s[i]
+                cl.metrics_update(row(per, s), row(glob, s), t, K * h, e_s, band, rho_T[s], u_s, row(u_prev, s),
+                                  t_final[s])
                 for a in range(nu):
-                    ctrl[s, a] = u[s, a]
+                    ctrl[s, a] = u_s[a]
                 if not defer_log:
                     for j in range(nz):
-                        z[s, j] += K * h * zdot[s, j]
+                        z[s, j] += K * h * zdot_s[j]
             t_before[s] = d_time[s]
         n_running += 1
     return n_running
@@ -227,34 +235,34 @@ def log_rows(step, h, K, run, bound, fixed, state, work, rows, logbuf, cols):
             continue
         if rows[s] < logbuf.shape[1]:
             band = sg[s, nsig - 1]
-            cl.plant_dynamics(model_id, tpar[s], qpos[s], qvel[s], M, c, g, p)
-            row = logbuf[s, rows[s]]
-            row[0] = t
+            cl.plant_dynamics(model_id, row(tpar, s), row(qpos, s), row(qvel, s), M, c, g, p)
+            rec = logbuf[s, rows[s]]
+            rec[0] = t
             for j in range(nv):
-                row[cols[0] + j] = qpos[s, j]
-                row[cols[1] + j] = qvel[s, j]
-                row[cols[12] + j] = dist[s, j]
+                rec[cols[0] + j] = qpos[s, j]
+                rec[cols[1] + j] = qvel[s, j]
+                rec[cols[12] + j] = dist[s, j]
                 acc = c[j] + g[j] - p[j] - actuator[s, j] - dist[s, j]
                 for l in range(nv):
                     acc += M[j, l] * qacc[s, l]
-                row[cols[16] + j] = acc
+                rec[cols[16] + j] = acc
             for i in range(ny):
-                row[cols[2] + i] = yd[s, i]
-                row[cols[3] + i] = yd1[s, i]
-                row[cols[4] + i] = yd2[s, i]
-                row[cols[5] + i] = yt[s, i]
-                row[cols[6] + i] = ydt[s, i]
-                row[cols[7] + i] = e[s, i]
-                row[cols[8] + i] = ydt[s, i] - yd1[s, i]
-                row[cols[10] + i] = band - abs(e[s, i])
-            row[cols[9]] = band
+                rec[cols[2] + i] = yd[s, i]
+                rec[cols[3] + i] = yd1[s, i]
+                rec[cols[4] + i] = yd2[s, i]
+                rec[cols[5] + i] = yt[s, i]
+                rec[cols[6] + i] = ydt[s, i]
+                rec[cols[7] + i] = e[s, i]
+                rec[cols[8] + i] = ydt[s, i] - yd1[s, i]
+                rec[cols[10] + i] = band - abs(e[s, i])
+            rec[cols[9]] = band
             for a in range(nu):
-                row[cols[11] + a] = u[s, a]
+                rec[cols[11] + a] = u[s, a]
             for j in range(nz):
-                row[cols[13] + j] = z[s, j]
+                rec[cols[13] + j] = z[s, j]
             for j in range(nsig):
-                row[cols[14] + j] = sg[s, j]
-            row[cols[15]] = margin[s]
+                rec[cols[14] + j] = sg[s, j]
+            rec[cols[15]] = margin[s]
             rows[s] += 1
         for j in range(nz):
             z[s, j] += K * h * zdot[s, j]

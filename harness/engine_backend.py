@@ -20,6 +20,7 @@ from numba import njit
 
 from harness import capi
 from harness import closedloop as cl
+from harness.views import borrow
 
 OK, BOUNDARY, NONFINITE, GUARD, WARNING, TIME_STUCK = range(6)
 STATUS_TEXT = {BOUNDARY: "boundary", NONFINITE: "non-finite state or input", GUARD: "|u| beyond the divergence guard",
@@ -44,9 +45,6 @@ def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_app
     ny = ref.shape[0]
     nz = z.shape[0]
     nsig = cols[15] - cols[14]
-    warn0 = 0
-    for j in range(d_warn.shape[0]):
-        warn0 += d_warn[j]
     meas = np.empty(2 * nv)
     y = np.empty(ny)
     ydot = np.empty(ny)
@@ -67,6 +65,38 @@ def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_app
     ydt = np.empty(ny)
     ft = np.empty(ny)
     binvt = np.empty((u.shape[0], ny))
+    return _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
+                  model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
+                  h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
+                  out,
+                  meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, dist, M, c, g, p, e, yt, ydt, ft, binvt)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
+           model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
+           h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
+           out,
+           meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, dist, M, c, g, p, e, yt, ydt, ft, binvt):
+    """run_block's loop, on borrowed views of its arrays (``harness.views``: the run_block frame
+    owns them for the whole call), so the inlined kernels take no atomic references per step."""
+    d_qpos, d_qvel, d_qacc, d_ctrl = borrow(d_qpos), borrow(d_qvel), borrow(d_qacc), borrow(d_ctrl)
+    d_applied, d_actuator, d_time, d_warn = borrow(d_applied), borrow(d_actuator), borrow(d_time), borrow(d_warn)
+    mpar, tpar, lpar, ref, noise = borrow(mpar), borrow(tpar), borrow(lpar), borrow(ref), borrow(noise)
+    u_max, bias, steps, tones, z = borrow(u_max), borrow(bias), borrow(steps), borrow(tones), borrow(z)
+    u, u_prev, per, glob, logbuf = borrow(u), borrow(u_prev), borrow(per), borrow(glob), borrow(logbuf)
+    cols, out, meas, y, ydot = borrow(cols), borrow(out), borrow(meas), borrow(y), borrow(ydot)
+    yd, yd1, yd2, f, binv = borrow(yd), borrow(yd1), borrow(yd2), borrow(f), borrow(binv)
+    zdot, sg, dist, M, c = borrow(zdot), borrow(sg), borrow(dist), borrow(M), borrow(c)
+    g, p, e, yt, ydt = borrow(g), borrow(p), borrow(e), borrow(yt), borrow(ydt)
+    ft, binvt = borrow(ft), borrow(binvt)
+    nv = d_qpos.shape[0]
+    ny = ref.shape[0]
+    nz = z.shape[0]
+    nsig = cols[15] - cols[14]
+    warn0 = 0
+    for j in range(d_warn.shape[0]):
+        warn0 += d_warn[j]
     rows = 0
     status = OK
     k = 0
