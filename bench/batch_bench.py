@@ -5,7 +5,10 @@ disturbance, controller, checks, metrics and log rows of every simulation, then
 ``Batch.step``) costs at most 1.2x stepping the same ``mujoco.batch.Batch`` (same model,
 timestep, integrator, nsim, threads, persistent) with a trivial controller (``ctrl = 0``
 written from Python every step). Both are timed back to back in this process, best of
-``--repeat``; setup (compiling the model, making the batch) is outside both timings.
+``--repeat``; setup (compiling the model, making the batch) is outside the timings. The
+target ratio is measured as the harness runs, with MuJoCo's profiling timers off on both
+sides (``harness.capi.engine_timers_off``); the same pair with the bindings' default timer
+on both sides is printed too, since that timer is a third of a step here.
 
 Also prints the controller's own cost (the same compiled ``controller_eval`` +
 ``metrics_update`` per simulation with no engine), so the ratio can be split into the law's
@@ -25,7 +28,7 @@ import mujoco.batch
 import numpy as np
 from numba import njit
 
-from harness import batch_backend, closedloop as cl, runner, scenario
+from harness import batch_backend, capi, closedloop as cl, runner, scenario
 from harness.views import borrow, row
 
 
@@ -61,6 +64,19 @@ def _controller_only(nstep, h, K, model_id, mpar, law_id, lpar, ref, noise, u_ma
     return acc
 
 
+def _bare_batch(model, base, args) -> float:
+    """Seconds for ``args.steps`` steps of a fresh batch with ctrl = 0 written from Python each step."""
+    b = mujoco.batch.Batch(model, args.nsim, args.threads, persistent=True)
+    b.bind("qpos")[...] = base.qpos0
+    b.bind("qvel")[...] = base.qvel0
+    ctrl = b.bind("ctrl")
+    t0 = time.perf_counter()
+    for _ in range(args.steps):
+        ctrl[...] = 0.0
+        b.step()
+    return time.perf_counter() - t0
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="arm-nfctsm")
@@ -82,24 +98,24 @@ def main():
     _, true = runner.plants(base)
     model = true.model
 
-    best_bare = best_batch = best_ctrl = float("inf")
-    for _ in range(args.repeat):
-        b = mujoco.batch.Batch(model, args.nsim, args.threads, persistent=True)
-        b.bind("qpos")[...] = base.qpos0
-        b.bind("qvel")[...] = base.qvel0
-        ctrl = b.bind("ctrl")
-        t0 = time.perf_counter()
-        for _ in range(args.steps):
-            ctrl[...] = 0.0
-            b.step()
-        best_bare = min(best_bare, time.perf_counter() - t0)
-        del b
+    best_bare = best_batch = best_ctrl = best_bare_t = best_batch_t = float("inf")
 
+    def batched() -> float:
         res = batch_backend.run_batch(scs, nthread=args.threads, keep_records=False)
         bad = [r for r in res if r.status != "completed" or r.steps != args.steps]
         assert not bad, bad[0].message
-        best_batch = min(best_batch, res[0].metrics["wall_time"] * args.nsim)
+        return res[0].metrics["wall_time"] * args.nsim
 
+    for _ in range(args.repeat):
+        # MuJoCo as the bindings ship it: a profiling clock read at every engine stage.
+        with capi.engine_timers_kept():
+            best_bare_t = min(best_bare_t, _bare_batch(model, base, args))
+            best_batch_t = min(best_batch_t, batched())
+        # As the harness runs: MuJoCo's profiling timers off (harness.capi.engine_timers_off).
+        with capi.engine_timers_off():
+            best_bare = min(best_bare, _bare_batch(model, base, args))
+            best_batch = min(best_batch, batched())
+        # The law's arithmetic alone (no engine, so no timers).
         ny = base.ny
         nominal, _ = runner.plants(base)
         qpos = np.tile(base.qpos0, (args.nsim, 1)) + 1e-3
@@ -122,16 +138,22 @@ def main():
         best_ctrl = min(best_ctrl, time.perf_counter() - t0)
 
     n = args.nsim * args.steps
-    bare, batched, ctrl_only = (1e6 * x / n for x in (best_bare, best_batch, best_ctrl))
+    bare, batch, ctrl_only, bare_t, batch_t = (1e6 * x / n for x in (best_bare, best_batch, best_ctrl, best_bare_t,
+                                                                    best_batch_t))
     print(f"scenario {base.name}: nsim {args.nsim}, {args.steps} steps each, integrator {base.integrator}, "
           f"timestep {base.timestep:g} s, control period {base.control_period:g} s, {args.threads} thread(s), "
           f"logging 100 Hz rows, best of {args.repeat}")
-    print(f"  mujoco.batch, ctrl = 0 from Python : {bare:.3f} us per simulation step ({best_bare:.3f} s)")
-    print(f"  batched sweep (run_batch)          : {batched:.3f} us per simulation step ({best_batch:.3f} s)")
-    print(f"  the law alone, no engine           : {ctrl_only:.3f} us per simulation step")
-    print(f"  ratio batched / bare               : {batched / bare:.3f} (target <= 1.2)")
-    print(f"  ratio without the law's arithmetic : {(batched - ctrl_only) / bare:.3f}")
-
+    print("  as the harness runs (MuJoCo's profiling timers off, both sides):")
+    print(f"    mujoco.batch, ctrl = 0 from Python : {bare:.3f} us per simulation step ({best_bare:.3f} s)")
+    print(f"    batched sweep (run_batch)          : {batch:.3f} us per simulation step ({best_batch:.3f} s)")
+    print(f"    the law alone, no engine           : {ctrl_only:.3f} us per simulation step")
+    print(f"    ratio batched / bare               : {batch / bare:.3f} (target <= 1.2)")
+    print(f"    ratio without the law's arithmetic : {(batch - ctrl_only) / bare:.3f}")
+    print("  MuJoCo's default (the bindings' profiling timer on, both sides):")
+    print(f"    mujoco.batch, ctrl = 0 from Python : {bare_t:.3f} us per simulation step ({best_bare_t:.3f} s)")
+    print(f"    batched sweep (run_batch)          : {batch_t:.3f} us per simulation step ({best_batch_t:.3f} s)")
+    print(f"    ratio batched / bare               : {batch_t / bare_t:.3f}")
+    print(f"  the harness's timer-free batched sweep against the default mujoco.batch: {batch / bare_t:.3f}")
 
 if __name__ == "__main__":
     main()

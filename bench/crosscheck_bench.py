@@ -3,7 +3,9 @@
 Target (issue 2): the whole state-based cross-check (sampling, engine loop, analytic batch,
 the four comparisons with their negative controls, SPD and skew checks) costs at most 1.5x
 a bare loop making the same ``mj_forward``/``mj_inverse`` calls on the same states.
-Both are timed back to back in this process, best of ``--repeat``; prints both and the ratio.
+Both are timed back to back in this process, best of ``--repeat``, with MuJoCo's profiling
+timer off as ``harness validate`` runs (``harness.capi.engine_timers_off``); prints both and
+the ratio.
 Also prints the same calls in a compiled loop (MuJoCo's cost with no Python at all), since
 the cross-check's own engine loop is compiled.
 
@@ -73,15 +75,17 @@ def main():
     compiled_bare_loop(plant, *[a[:10] for a in states])
     t_bare, t_full, t_comp = float("inf"), float("inf"), float("inf")
     for _ in range(args.repeat):
-        t0 = time.perf_counter()
-        bare_loop(plant, *states)
-        t_bare = min(t_bare, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        compiled_bare_loop(plant, *states)
-        t_comp = min(t_comp, time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        full_check(plant, args.states, 0)
-        t_full = min(t_full, time.perf_counter() - t0)
+        # As `harness validate` runs: MuJoCo's profiling timer off, on every side.
+        with capi.engine_timers_off():
+            t0 = time.perf_counter()
+            bare_loop(plant, *states)
+            t_bare = min(t_bare, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            compiled_bare_loop(plant, *states)
+            t_comp = min(t_comp, time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            full_check(plant, args.states, 0)
+            t_full = min(t_full, time.perf_counter() - t0)
     ratio = t_full / t_bare
     print(f"model {args.model}, {args.states} states, best of {args.repeat}")
     print(f"bare mj_forward + mj_inverse loop: {t_bare:.3f} s ({t_bare / args.states * 1e6:.2f} us/state)")

@@ -38,6 +38,7 @@ from numba import njit
 
 import models
 from harness import closedloop as cl
+from harness import capi
 from harness import engine_backend as eb
 from harness import runlog, runner
 from harness.errors import InputError
@@ -406,7 +407,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
                 true_like = types.SimpleNamespace(xml=plants.true_xml(s))
                 sinks[s] = runlog.RunLog(Path(log_files[s]), sc, "engine", layout, true_like, nominal)
         t0 = time.perf_counter()
-        with runner.Interrupt() as intr:
+        with runner.Interrupt() as intr, capi.engine_timers_off():
             blocks, flags = _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_records, intr,
                                   errors)
         wall = time.perf_counter() - t0

@@ -6,6 +6,12 @@ closed-loop steps) therefore run inside numba functions that call ``mj_step``,
 ``mj_forward``, ``mj_inverse`` and ``mj_fullM`` directly through ctypes function pointers
 of the same ``libmujoco`` the Python bindings use, on the same ``MjModel``/``MjData``.
 
+``engine_timers_off`` switches off MuJoCo's profiling timers for the harness's own runs:
+the Python bindings install a ``mjcb_time`` callback (a clock read at every stage of every
+step, for ``MjData.timer``), which measured 33 % of ``mujoco.batch`` stepping the two-link
+arm (2.18 → 1.46 µs per simulation step, ``bench/batch_bench.py``) and never changes a
+result. The harness reads no timer.
+
 ``time_view`` gives a writable float64 view of ``mjData.time`` (MuJoCo's Python bindings
 expose it only as a Python float), so compiled loops can detect the engine's silent reset
 (time jumps back to 0). Its address is derived from ``mjData.energy``, which follows
@@ -14,8 +20,10 @@ expose it only as a Python float), so compiled loops can detect the engine's sil
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
+import threading
 
 import mujoco
 import numpy as np
@@ -67,6 +75,51 @@ def call3(typingctx, fptr, a, b, c):
         return context.get_dummy_value()
 
     return sig, codegen
+
+
+_timer_slot = ctypes.c_void_p.in_dll(_lib, "mjcb_time")
+_timer_lock = threading.Lock()
+_timer_depth = 0
+_timer_saved = None
+_keep_timers = False
+
+
+@contextlib.contextmanager
+def engine_timers_kept():
+    """Within: ``engine_timers_off`` does nothing (benchmarks: the harness on MuJoCo's default)."""
+    global _keep_timers
+    saved, _keep_timers = _keep_timers, True
+    try:
+        yield
+    finally:
+        _keep_timers = saved
+
+
+@contextlib.contextmanager
+def engine_timers_off():
+    """Within: MuJoCo's ``mjcb_time`` is null, so the engine reads no clock (``MjData.timer`` stays 0).
+
+    Re-entrant and thread-safe (a count: the first entry saves the callback, the last exit
+    restores it), so runs inside runs, sweeps on threads and a user's own timer callback all
+    see the callback they set once the outermost harness call returns.
+    """
+    global _timer_depth, _timer_saved
+    if _keep_timers:
+        yield
+        return
+    with _timer_lock:
+        if _timer_depth == 0:
+            _timer_saved = _timer_slot.value
+            _timer_slot.value = None
+        _timer_depth += 1
+    try:
+        yield
+    finally:
+        with _timer_lock:
+            _timer_depth -= 1
+            if _timer_depth == 0:
+                _timer_slot.value = _timer_saved
+                _timer_saved = None
 
 
 def address(obj) -> int:

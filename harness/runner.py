@@ -146,7 +146,7 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
         sink = runlog.RunLog(path, sc, backend, layout, true, nominal)
     t0 = time.perf_counter()
     try:
-        with Interrupt() as intr:
+        with Interrupt() as intr, capi.engine_timers_off():
             if backend == "engine":
                 threaded = runlog.ThreadedSink(sink) if sink is not None else None
                 try:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from harness import accuracy, crosscheck, identities
+from harness import accuracy, capi, crosscheck, identities
 from harness.checks import CheckResult
 from harness.plant import Plant
 
@@ -31,10 +31,11 @@ class ModelReport:
 
 def validate_plant(plant: Plant, samples: int, seed: int, *, with_accuracy: bool = True) -> ModelReport:
     """Runs the engine comparisons, the identities and (optionally) the accuracy study."""
-    qpos, qvel, qacc = crosscheck.sample_states(plant, samples, seed)
-    s = crosscheck.engine_samples(plant, qpos, qvel, qacc)
-    checks = crosscheck.compare(plant, s)
-    checks += [identities.check_spd(plant, s), identities.check_skew(plant, s),
-               identities.check_power(plant, seed)]
-    acc = accuracy.study(plant, seed) if with_accuracy else None
+    with capi.engine_timers_off():
+        qpos, qvel, qacc = crosscheck.sample_states(plant, samples, seed)
+        s = crosscheck.engine_samples(plant, qpos, qvel, qacc)
+        checks = crosscheck.compare(plant, s)
+        checks += [identities.check_spd(plant, s), identities.check_skew(plant, s),
+                   identities.check_power(plant, seed)]
+        acc = accuracy.study(plant, seed) if with_accuracy else None
     return ModelReport(plant, checks, acc)

@@ -181,9 +181,15 @@ def test_sigint_and_sigterm_close_the_log(tmp_path, sig):
 
 
 def test_interrupted_cli_run_exits_130(tmp_path):
-    proc = subprocess.Popen([sys.executable, "-m", "harness", "run", "arm-nfctsm", "--out", str(tmp_path), "--json"],
+    # A 60 s horizon (about 20 s of stepping) so the signal lands inside the run however fast
+    # the engine is: a 10 s run once finished before a fixed 4 s sleep did.
+    proc = subprocess.Popen([sys.executable, "-m", "harness", "run", "arm-nfctsm", "--duration", "60", "--out",
+                             str(tmp_path), "--json"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.glob("*.mcap.partial")) and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    time.sleep(0.5)  # some steps into the run
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
