@@ -53,6 +53,9 @@ def main():
     n_runs = len(spec.runs())
     tmp = Path(tempfile.mkdtemp(prefix="sweep-bench-"))
     best = {1: (float("inf"), None), 2: (float("inf"), None)}
+    # Fill numba's cache first (untimed): after a source change the first sweep compiles
+    # for ~30 s, which would land in whichever measurement came first.
+    sweep._warm_up(spec, sweepspec.validate(spec, spec.runs()[:1]))
     try:
         for _ in range(args.repeat):
             for workers in (1, 2):

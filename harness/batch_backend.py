@@ -287,15 +287,19 @@ class _Plants:
         """Whether simulation s has masses other than the compiled model's."""
         return self.scales is not None and bool(np.any(self.scales[s] != 1.0))
 
-    def _apply(self, s: int) -> list[float]:
-        """Scales the group's MJCF tree as ``load_plant`` would for simulation s; returns the
-        scaled bodies' masses, exactly as the MJCF text carries them (%.17g round-trips)."""
+    def _tree(self) -> None:
+        """The group's PyMJCF tree (made once), its scaled bodies and their unscaled masses."""
         if self._root is None:
             sc = self._sc0
             self._root = variant_root(sc.model, variant=self.structural, timestep=sc.timestep,
                                       integrator=sc.integrator)
             self._bodies = [self._root.find("body", n) for n in self.module.MASS_SCALE_BODIES]
             self._masses = [b.inertial.mass for b in self._bodies]
+
+    def _apply(self, s: int) -> list[float]:
+        """Scales the group's MJCF tree as ``load_plant`` would for simulation s; returns the
+        scaled bodies' masses, exactly as the MJCF text carries them (%.17g round-trips)."""
+        self._tree()
         for b, m in zip(self._bodies, self._masses):
             b.inertial.mass = m
         self.module.scale_masses(self._root, self.scales[s])
@@ -311,11 +315,41 @@ class _Plants:
         return out
 
     def true_xml(self, s: int) -> str:
-        """The MJCF ``load_plant`` compiles for simulation s (the log's ``model.xml``)."""
+        """The MJCF ``load_plant`` compiles for simulation s (the log's ``model.xml``).
+
+        The same text ``to_xml_string`` gives for the scaled tree (tested), built from a
+        template of the tree with only the scaled masses left open: serializing the whole
+        tree took 3.6 ms per simulation, a sixth of a 1000-run sweep of 0.1 s runs.
+        """
         if not self.scaled(s):
             return self.base.xml
         self._apply(s)
-        return self._root.to_xml_string()
+        template = self._xml_template()
+        if template is None:
+            return self._root.to_xml_string()
+        return template.format(*(b.inertial.get_attribute_xml_string("mass") for b in self._bodies))
+
+    def _xml_template(self) -> str | None:
+        """The tree's XML with each scaled body's mass text as a ``str.format`` field (``mass="{i}"``),
+        or None if a mass text is not unique in it (then every call serializes the tree)."""
+        if not hasattr(self, "_template"):
+            self._tree()
+            saved = [b.inertial.mass for b in self._bodies]
+            try:
+                # Sentinels: values no model carries, each with its own text.
+                for i, b in enumerate(self._bodies):
+                    b.inertial.mass = 7.0e12 + 1.0e11 * i + 0.123456789
+                texts = [f'mass="{b.inertial.get_attribute_xml_string("mass")}"' for b in self._bodies]
+                xml = self._root.to_xml_string().replace("{", "{{").replace("}", "}}")
+                self._template = None
+                if len(set(texts)) == len(texts) and all(xml.count(t) == 1 for t in texts):
+                    for i, t in enumerate(texts):
+                        xml = xml.replace(t, f'mass="{{{i}}}"')
+                    self._template = xml
+            finally:
+                for b, m in zip(self._bodies, saved):
+                    b.inertial.mass = m
+        return self._template
 
 
 def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthread: int = 1,
@@ -528,4 +562,6 @@ def warm_up() -> None:
     from harness import scenario
 
     sc = scenario.load("arm-nfctsm", ["logging.enabled=false"], duration=1e-5)
-    run_batch([sc])
+    # Two simulations: with one, mujoco.batch's bound (1, n) views count as C-contiguous and
+    # numba compiles a specialization no real batch uses (each worker then compiled its own).
+    run_batch([sc, sc])

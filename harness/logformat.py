@@ -28,6 +28,7 @@ bounds-checked walk over MCAP records that parses each one with ``mcap.records``
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import math
@@ -99,6 +100,17 @@ def log_times(t: np.ndarray) -> list[int]:
 
 
 # --- data channels --------------------------------------------------------------------------
+
+def channel_format(topic: str, fields: Mapping[str, int]) -> "ChannelFormat":
+    """The ``ChannelFormat`` of (topic, fields), made once per process: a sweep writes the same
+    few channels for every run, and building one (its JSON schema) was 0.2 ms each."""
+    return _channel_format(topic, tuple((k, int(w)) for k, w in fields.items()))
+
+
+@functools.lru_cache(maxsize=256)
+def _channel_format(topic: str, fields: tuple) -> "ChannelFormat":
+    return ChannelFormat(topic, dict(fields))
+
 
 class ChannelFormat:
     """The encoding of one data channel: its schema and the JSON text of its messages.

@@ -43,7 +43,7 @@ from mcap.records import MessageIndex
 from harness.errors import LogError
 from harness.logformat import (COMPRESSIONS, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FIELD_NAME, LEVELS, LIBRARY,
                                MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING, TOPIC_NAME,
-                               ChannelFormat, encode_event, encode_metadata, event_schema,
+                               ChannelFormat, channel_format, encode_event, encode_metadata, event_schema,
                                log_times, open_mcap_writer)
 
 _os_write = os.write  # tests replace this to simulate a full disk
@@ -224,7 +224,7 @@ class RunLogWriter:
                 raise LogError(f"{self.path}: bad field name {k!r} in {topic} (an identifier, not 't')")
             if type(w) not in (int, np.int64, np.int32) or w < 1:
                 raise LogError(f"{self.path}: width of {topic}.{k} must be an int >= 1, got {w!r}")
-        fmt = ChannelFormat(topic, {k: int(w) for k, w in items})
+        fmt = channel_format(topic, {k: int(w) for k, w in items})
         with self._guard(f"declare channel {topic}"):
             sid = self._mcap.register_schema(fmt.schema_name, SCHEMA_ENCODING, fmt.schema)
             cid = self._mcap.register_channel(topic, MESSAGE_ENCODING, sid)

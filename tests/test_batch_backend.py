@@ -97,3 +97,18 @@ def test_group_key_separates_what_needs_another_compiled_model():
         assert batch_backend.group_key(other) != batch_backend.group_key(a)
     with pytest.raises(Exception, match="share one compiled model"):
         batch_backend.run_batch([a, load("arm-nfctsm", "simulation.timestep=1e-5")])
+
+
+def test_per_simulation_mjcf_template_gives_the_serialized_tree():
+    """true_xml fills a template instead of serializing the tree per simulation: same text."""
+    rng = np.random.default_rng(3)
+    masses = [1.0, [1.1, 0.7], *[rng.uniform(0.5, 2.0, 2).tolist() for _ in range(6)], [1e-3, 123.456789]]
+    scs = [load("arm-nfctsm", f"disturbance.mismatch.mass_scale={m}") for m in masses]
+    plants = batch_backend._Plants(scs)
+    assert plants._xml_template() is not None  # the fast path is the one tested
+    for s in range(len(scs)):
+        fast = plants.true_xml(s)
+        if plants.scaled(s):
+            plants._apply(s)
+            assert fast == plants._root.to_xml_string()
+        assert fast == runner.plants(scs[s])[1].xml  # what the one-by-one run compiles and logs
