@@ -295,11 +295,24 @@ def log_claims(out_dir: Path) -> list[dict]:
     return out
 
 
+def _warm_runs() -> None:
+    import dataclasses
+
+    from harness import runner, scenario
+
+    sc = scenario.load("arm-nfctsm", ["logging.enabled=false"])
+    runner.run(dataclasses.replace(sc, duration=10 * sc.timestep), "engine")
+
+
 def worker_main() -> None:
     fd = int(os.environ["RELIABILITY_ANSWER_FD"])
     out = os.fdopen(fd, "w", buffering=1)
-    # Warm-up: imports and numba's cached kernels, so requests are timed on a warm process.
+    # Warm-up: imports and numba's compiled kernels (from its cache, or compiled here under
+    # START_TIMEOUT), so requests are timed on a warm process: the cross-check, and the engine
+    # loop scenario requests run (compiling that from a cold cache took 15-17 s on this VM, and
+    # more with another job running, against a 20 s request timeout).
     handle_mjcf({"model": "two_link_arm", "path": str(MODELS["two_link_arm"])})
+    _warm_runs()
     out.write(json.dumps({"ready": True}) + "\n")
     for line in sys.stdin:
         req = json.loads(line)
