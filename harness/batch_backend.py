@@ -122,7 +122,6 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
     meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
     nsim = running.shape[0]
     nv = qpos.shape[1]
-    ny = y.shape[1]
     nu = u.shape[1]
     nz = z.shape[1]
     nsig = sg.shape[1]
@@ -135,15 +134,7 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
             w = 0
             for j in range(warning.shape[1]):
                 w += warning[s, j, 1]
-            stop = eb.OK
-            if w != warn0[s]:
-                stop = eb.WARNING
-            elif not d_time[s] > t_before[s]:
-                stop = eb.TIME_STUCK
-            else:
-                for j in range(nv):
-                    if not (np.isfinite(qpos[s, j]) and np.isfinite(qvel[s, j])):
-                        stop = eb.NONFINITE
+            stop = eb.step_status(w, warn0[s], d_time[s], t_before[s], row(qpos, s), row(qvel, s))
             done[s] += 1
             if stop != eb.OK:
                 status[s] = stop
@@ -167,32 +158,14 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
                     status[s] = eb.BOUNDARY
                     running[s] = 0
                     continue
-                finite = True
-                code = eb.OK
-                for a in range(nu):
-                    if not np.isfinite(u_s[a]):
-                        finite = False
-                    elif abs(u_s[a]) > u_guard[s]:
-                        code = eb.GUARD
-                for j in range(nz):
-                    if not np.isfinite(zdot_s[j]):
-                        finite = False
-                if not finite:
-                    code = eb.NONFINITE
+                code = eb.input_status(u_s, zdot_s, u_guard[s])
                 if code != eb.OK:
                     status[s] = code
                     running[s] = 0
                     continue
                 yt_s, ydt_s, e_s = row(yt, s), row(ydt, s), row(e, s)
-                if true_out[s]:
-                    cl.plant_output(model_id, row(tpar, s), row(qpos, s), row(qvel, s), yt_s, ydt_s, row(ft, s),
-                                    row(binvt, s))
-                else:
-                    for i in range(ny):
-                        yt_s[i] = y_s[i]
-                        ydt_s[i] = ydot_s[i]
-                for i in range(ny):
-                    e_s[i] = yt_s[i] - yd_s[i]
+                eb.true_error(model_id, row(tpar, s), true_out[s], row(qpos, s), row(qvel, s), y_s, ydot_s, yd_s,
+                              yt_s, ydt_s, row(ft, s), row(binvt, s), e_s)
                 cl.metrics_update(row(per, s), row(glob, s), t, K * h, e_s, band, rho_T[s], u_s, row(u_prev, s),
                                   t_final[s])
                 for a in range(nu):
@@ -222,10 +195,7 @@ def log_rows(step, h, K, run, bound, fixed, state, work, rows, logbuf, cols):
     meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
     nsim = running.shape[0]
     nv = qpos.shape[1]
-    ny = y.shape[1]
-    nu = u.shape[1]
     nz = z.shape[1]
-    nsig = sg.shape[1]
     t = step * h
     M = np.empty((nv, nv))
     c = np.empty(nv)
@@ -235,35 +205,9 @@ def log_rows(step, h, K, run, bound, fixed, state, work, rows, logbuf, cols):
         if running[s] == 0:
             continue
         if rows[s] < logbuf.shape[1]:
-            band = sg[s, nsig - 1]
-            cl.plant_dynamics(model_id, row(tpar, s), row(qpos, s), row(qvel, s), M, c, g, p)
-            rec = logbuf[s, rows[s]]
-            rec[0] = t
-            for j in range(nv):
-                rec[cols[0] + j] = qpos[s, j]
-                rec[cols[1] + j] = qvel[s, j]
-                rec[cols[12] + j] = dist[s, j]
-                acc = c[j] + g[j] - p[j] - actuator[s, j] - dist[s, j]
-                for l in range(nv):
-                    acc += M[j, l] * qacc[s, l]
-                rec[cols[16] + j] = acc
-            for i in range(ny):
-                rec[cols[2] + i] = yd[s, i]
-                rec[cols[3] + i] = yd1[s, i]
-                rec[cols[4] + i] = yd2[s, i]
-                rec[cols[5] + i] = yt[s, i]
-                rec[cols[6] + i] = ydt[s, i]
-                rec[cols[7] + i] = e[s, i]
-                rec[cols[8] + i] = ydt[s, i] - yd1[s, i]
-                rec[cols[10] + i] = band - abs(e[s, i])
-            rec[cols[9]] = band
-            for a in range(nu):
-                rec[cols[11] + a] = u[s, a]
-            for j in range(nz):
-                rec[cols[13] + j] = z[s, j]
-            for j in range(nsig):
-                rec[cols[14] + j] = sg[s, j]
-            rec[cols[15]] = margin[s]
+            eb.log_row(logbuf[s, rows[s]], cols, model_id, row(tpar, s), t, row(qpos, s), row(qvel, s), row(qacc, s),
+                       row(actuator, s), row(dist, s), row(yd, s), row(yd1, s), row(yd2, s), row(yt, s), row(ydt, s),
+                       row(e, s), row(u, s), row(z, s), row(sg, s), margin[s], M, c, g, p)
             rows[s] += 1
         for j in range(nz):
             z[s, j] += K * h * zdot[s, j]

@@ -27,6 +27,88 @@ STATUS_TEXT = {BOUNDARY: "boundary", NONFINITE: "non-finite state or input", GUA
                WARNING: "MuJoCo warning (the engine reset its state)", TIME_STUCK: "simulation time did not advance"}
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def input_status(u, zdot, u_guard):
+    """After a controller evaluation: OK, GUARD (|u| beyond the divergence guard) or NONFINITE
+    (u or ż not finite, which wins)."""
+    code = OK
+    finite = True
+    for a in range(u.shape[0]):
+        if not np.isfinite(u[a]):
+            finite = False
+        elif abs(u[a]) > u_guard:
+            code = GUARD
+    for j in range(zdot.shape[0]):
+        if not np.isfinite(zdot[j]):
+            finite = False
+    return code if finite else NONFINITE
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def step_status(warn, warn0, t_now, t_before, q, qvel):
+    """After an engine step: WARNING (the warning count moved: MuJoCo may have reset the state),
+    TIME_STUCK, NONFINITE (state) or OK."""
+    if warn != warn0:
+        return WARNING
+    if not t_now > t_before:
+        return TIME_STUCK
+    for j in range(q.shape[0]):
+        if not (np.isfinite(q[j]) and np.isfinite(qvel[j])):
+            return NONFINITE
+    return OK
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def true_error(model_id, tpar, true_out, q, qvel, y, ydot, yd, yt, ydt, ft, binvt, e):
+    """The true plant's output (yt, ẏt) and error e = yt − y_d, which metrics and logs use; the
+    measured output (y, ẏ) when it cannot differ (``true_out`` false)."""
+    if true_out:
+        cl.plant_output(model_id, tpar, q, qvel, yt, ydt, ft, binvt)
+    else:
+        for i in range(y.shape[0]):
+            yt[i] = y[i]
+            ydt[i] = ydot[i]
+    for i in range(y.shape[0]):
+        e[i] = yt[i] - yd[i]
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def log_row(rec, cols, model_id, tpar, t, q, qvel, qacc, actuator, dist, yd, yd1, yd2, yt, ydt, e, u, z, sg,
+            margin, M, c, g, p):
+    """One log row (``runner.engine_columns`` layout) at an engine state after ``mj_forward``,
+    with the true analytic model's residual M q̈ + C q̇ + G − passive − actuator − D at the
+    engine's q̈ (M, c, g, p: scratch)."""
+    nv = q.shape[0]
+    band = sg[sg.shape[0] - 1]
+    cl.plant_dynamics(model_id, tpar, q, qvel, M, c, g, p)
+    rec[0] = t
+    for j in range(nv):
+        rec[cols[0] + j] = q[j]
+        rec[cols[1] + j] = qvel[j]
+        rec[cols[12] + j] = dist[j]
+        acc = c[j] + g[j] - p[j] - actuator[j] - dist[j]
+        for l in range(nv):
+            acc += M[j, l] * qacc[l]
+        rec[cols[16] + j] = acc
+    for i in range(yd.shape[0]):
+        rec[cols[2] + i] = yd[i]
+        rec[cols[3] + i] = yd1[i]
+        rec[cols[4] + i] = yd2[i]
+        rec[cols[5] + i] = yt[i]
+        rec[cols[6] + i] = ydt[i]
+        rec[cols[7] + i] = e[i]
+        rec[cols[8] + i] = ydt[i] - yd1[i]
+        rec[cols[10] + i] = band - abs(e[i])
+    rec[cols[9]] = band
+    for a in range(u.shape[0]):
+        rec[cols[11] + a] = u[a]
+    for j in range(z.shape[0]):
+        rec[cols[13] + j] = z[j]
+    for j in range(sg.shape[0]):
+        rec[cols[14] + j] = sg[j]
+    rec[cols[15]] = margin
+
+
 @njit(cache=True, error_model="numpy", nogil=True)
 def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
               model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
@@ -91,7 +173,6 @@ def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applie
     g, p, e, yt, ydt = borrow(g), borrow(p), borrow(e), borrow(yt), borrow(ydt)
     ft, binvt = borrow(ft), borrow(binvt)
     nv = d_qpos.shape[0]
-    ny = ref.shape[0]
     nz = z.shape[0]
     nsig = cols[15] - cols[14]
     warn0 = 0
@@ -114,61 +195,17 @@ def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applie
             if margin <= 0.0:
                 status = BOUNDARY
                 break
-            finite = True
-            for a in range(u.shape[0]):
-                if not np.isfinite(u[a]):
-                    finite = False
-                elif abs(u[a]) > u_guard:
-                    status = GUARD
-            for j in range(nz):
-                if not np.isfinite(zdot[j]):
-                    finite = False
-            if not finite:
-                status = NONFINITE
+            status = input_status(u, zdot, u_guard)
             if status != OK:
                 break
-            if true_out:
-                cl.plant_output(model_id, tpar, d_qpos, d_qvel, yt, ydt, ft, binvt)
-            else:
-                for i in range(ny):
-                    yt[i] = y[i]
-                    ydt[i] = ydot[i]
-            for i in range(ny):
-                e[i] = yt[i] - yd[i]
+            true_error(model_id, tpar, true_out, d_qpos, d_qvel, y, ydot, yd, yt, ydt, ft, binvt, e)
             cl.metrics_update(per, glob, t, K * h, e, band, rho_T, u, u_prev, t_final)
             for a in range(u.shape[0]):
                 d_ctrl[a] = u[a]
             if tick % log_every == 0 and rows < logbuf.shape[0]:
-                # Residual of the true analytic model against the engine at this state.
                 capi.call2(mj_forward, mp, dp)
-                cl.plant_dynamics(model_id, tpar, d_qpos, d_qvel, M, c, g, p)
-                row = logbuf[rows]
-                row[0] = t
-                for j in range(nv):
-                    row[cols[0] + j] = d_qpos[j]
-                    row[cols[1] + j] = d_qvel[j]
-                    row[cols[12] + j] = dist[j]
-                    acc = c[j] + g[j] - p[j] - d_actuator[j] - dist[j]
-                    for l in range(nv):
-                        acc += M[j, l] * d_qacc[l]
-                    row[cols[16] + j] = acc
-                for i in range(ny):
-                    row[cols[2] + i] = yd[i]
-                    row[cols[3] + i] = yd1[i]
-                    row[cols[4] + i] = yd2[i]
-                    row[cols[5] + i] = yt[i]
-                    row[cols[6] + i] = ydt[i]
-                    row[cols[7] + i] = e[i]
-                    row[cols[8] + i] = ydt[i] - yd1[i]
-                    row[cols[10] + i] = band - abs(e[i])
-                row[cols[9]] = band
-                for a in range(u.shape[0]):
-                    row[cols[11] + a] = u[a]
-                for j in range(nz):
-                    row[cols[13] + j] = z[j]
-                for j in range(nsig):
-                    row[cols[14] + j] = sg[j]
-                row[cols[15]] = margin
+                log_row(logbuf[rows], cols, model_id, tpar, t, d_qpos, d_qvel, d_qacc, d_actuator, dist, yd, yd1,
+                        yd2, yt, ydt, e, u, z, sg, margin, M, c, g, p)
                 rows += 1
             for j in range(nz):
                 z[j] += K * h * zdot[j]
@@ -177,20 +214,8 @@ def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applie
         warn = 0
         for j in range(d_warn.shape[0]):
             warn += d_warn[j]
-        if warn != warn0:
-            status = WARNING
-            k += 1
-            break
-        if not d_time[0] > t_before:
-            status = TIME_STUCK
-            k += 1
-            break
-        bad = False
-        for j in range(nv):
-            if not (np.isfinite(d_qpos[j]) and np.isfinite(d_qvel[j])):
-                bad = True
-        if bad:
-            status = NONFINITE
+        status = step_status(warn, warn0, d_time[0], t_before, d_qpos, d_qvel)
+        if status != OK:
             k += 1
             break
         k += 1
