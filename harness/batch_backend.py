@@ -263,7 +263,7 @@ class _Plants:
 
         The same text ``to_xml_string`` gives for the scaled tree (tested), built from a
         template of the tree with only the scaled masses left open: serializing the whole
-        tree took 3.6 ms per simulation, a sixth of a 1000-run sweep of 0.1 s runs.
+        tree took 3.7 ms per simulation, 3.7 s of a 26 s profiled 1000-run sweep of 0.1 s runs.
         """
         if not self.scaled(s):
             return self.base.xml

@@ -4,11 +4,12 @@ In numba, ``a[s]`` and ``a[s, :n]`` build a new array that holds a reference on 
 memory: an atomic increment when it is made and an atomic decrement when it dies. The
 batch backend's per-simulation pass takes some 30 such views per simulation step, and
 measured with ``perf`` those lock-prefixed instructions (``NRT_incref``/``NRT_decref``)
-were 11 % of the whole batched sweep, about a third of its cost over bare
-``mujoco.batch``: more than the controller's arithmetic.
+were 11 % of the whole batched sweep (0.32 of the 0.77 µs per simulation step it cost over
+bare ``mujoco.batch``): more than the controller's arithmetic (0.21 µs).
 
 The same holds for every array argument of an inlined kernel (``inline="always"``): each
-call increfs and decrefs them, some 60 atomic pairs per closed-loop step.
+call increfs and decrefs them. In the one-by-one engine loop, borrowing took the cost over
+a compiled bare ``mj_step`` loop from 0.81 to 0.47 µs per step.
 
 These return the same views with no reference (a null ``meminfo``, as ``numba.carray``'s
 arrays have), so making and dropping one costs a test of a null pointer. They are borrowed:

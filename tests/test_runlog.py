@@ -181,7 +181,7 @@ def test_sigint_and_sigterm_close_the_log(tmp_path, sig):
 
 
 def test_interrupted_cli_run_exits_130(tmp_path):
-    # A 60 s horizon (about 20 s of stepping) so the signal lands inside the run however fast
+    # A 60 s horizon (over 10 s of stepping) so the signal lands inside the run however fast
     # the engine is: a 10 s run once finished before a fixed 4 s sleep did.
     proc = subprocess.Popen([sys.executable, "-m", "harness", "run", "arm-nfctsm", "--duration", "60", "--out",
                              str(tmp_path), "--json"],

@@ -309,7 +309,7 @@ def worker_main() -> None:
     out = os.fdopen(fd, "w", buffering=1)
     # Warm-up: imports and numba's compiled kernels (from its cache, or compiled here under
     # START_TIMEOUT), so requests are timed on a warm process: the cross-check, and the engine
-    # loop scenario requests run (compiling that from a cold cache took 15-17 s on this VM, and
+    # loop scenario requests run (a first engine run on a cold cache took 16.7 s on this VM, and
     # more with another job running, against a 20 s request timeout).
     handle_mjcf({"model": "two_link_arm", "path": str(MODELS["two_link_arm"])})
     _warm_runs()
