@@ -192,6 +192,14 @@ def _check_count(num: int, where: str) -> None:
         raise InputError(f"{where} must be at most {MAX_VALUES:,} values, got {num!r}")
 
 
+def _grid_count(num, where: str, key: str) -> int:
+    """A range's or random sample's ``num``: an integer >= 1 (else an empty-grid error) of a sane size."""
+    if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+        raise InputError(f"{where}: empty grid ({key} must be an integer >= 1, got {num!r})")
+    _check_count(num, f"{where}.{key}")
+    return num
+
+
 def _check_int64(value, where: str) -> None:
     """Integer bounds must fit numpy's int64 (beyond it numpy raises its own errors)."""
     if isinstance(value, int) and not isinstance(value, bool) and not -2**63 <= value < 2**63:
@@ -256,10 +264,7 @@ def parse_param(key: str, table: Any) -> Param:
             if k not in table:
                 raise InputError(f"{where}: a range needs start, stop and num (missing {k})")
         start, stop = _number(table["start"], f"{where}.start"), _number(table["stop"], f"{where}.stop")
-        num = table["num"]
-        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-            raise InputError(f"{where}: empty grid (num must be an integer >= 1, got {num!r})")
-        _check_count(num, f"{where}.num")
+        num = _grid_count(table["num"], where, "num")
         for k in ("start", "stop"):
             _check_int64(table[k], f"{where}.{k}")
         if log:
@@ -284,10 +289,7 @@ def parse_param(key: str, table: Any) -> Param:
             if k not in rnd:
                 raise InputError(f"{where}.random needs low, high and num (missing {k})")
         low, high = _number(rnd["low"], f"{where}.random.low"), _number(rnd["high"], f"{where}.random.high")
-        num = rnd["num"]
-        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-            raise InputError(f"{where}: empty grid (random.num must be an integer >= 1, got {num!r})")
-        _check_count(num, f"{where}.random.num")
+        num = _grid_count(rnd["num"], where, "random.num")
         for k in ("low", "high"):
             _check_int64(rnd[k], f"{where}.random.{k}")
         if not low < high:
