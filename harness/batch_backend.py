@@ -9,32 +9,38 @@ Each batch step is
 
 1. one compiled pass over the batch axis (``pre_step``): the previous step's checks, then
    for every running simulation what ``engine_backend.run_block`` does before ``mj_step``:
-   D(t) into ``qfrc_applied``; at control steps the controller (``closedloop.controller_eval``),
-   the boundary / finite / |u| guard checks, ``closedloop.metrics_update``, ``ctrl`` and
-   z ← z + K h ż;
+   D(t) into ``qfrc_applied``; at control steps the reference (evaluated once for the
+   simulations that share it, copied to the others), the controller
+   (``closedloop.controller_given_ref``), the boundary / finite / |u| guard checks,
+   ``closedloop.metrics_update``, ``ctrl`` and z ← z + K h ż;
 2. at log ticks, ``Batch.forward`` and a second pass (``log_rows``) that writes the log row
    (with the true model's residual at the engine's qacc) before advancing z, as run_block does;
 3. ``Batch.step`` on the simulations still running.
 
 The same functions in the same order as run_block, on per-simulation state, so a batched
 run gives bit-identical records and metrics to the one-by-one engine backend (tested).
-Python pays per batch step (two compiled calls and one batch call), not per simulation
-step. A simulation that stops (boundary, non-finite, |u| guard, MuJoCo warning, time not
-advancing) keeps its status and everything up to that point; the others continue.
+The steps of a block run in one compiled loop (``run_steps``) whose only Python is the
+batch's own calls (``Batch.step`` and, at log ticks, ``Batch.forward``), so Python is paid
+per batch step, not per simulation step. A simulation that stops (boundary, non-finite,
+|u| guard, MuJoCo warning, time not advancing) keeps its status and everything up to that
+point; the others continue.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import threading
 import time
 import types
+import warnings
 from pathlib import Path
 
 import mujoco
 import mujoco.batch
 import numpy as np
-from numba import njit
+from numba import njit, objmode
+from numba.core.errors import NumbaWarning
 
 import models
 from harness import closedloop as cl
@@ -84,6 +90,13 @@ def mass_scale_of(sc: Scenario) -> np.ndarray:
     return np.array(module.mass_scales(fields.get("mass_scale", 1.0)), dtype=float)
 
 
+def _groups(rows: np.ndarray) -> np.ndarray:
+    """Per simulation, the first simulation whose row has the same bits (int64 (nsim,))."""
+    first: dict[bytes, int] = {}
+    return np.array([first.setdefault(np.ascontiguousarray(r).tobytes(), s) for s, r in enumerate(rows)],
+                    dtype=np.int64)
+
+
 def _stack(arrays: list[np.ndarray], width: int) -> tuple[np.ndarray, np.ndarray]:
     """Rows of differing counts padded into (n, max rows, width), with the counts (n,)."""
     counts = np.array([a.shape[0] for a in arrays], dtype=np.int64)
@@ -94,7 +107,7 @@ def _stack(arrays: list[np.ndarray], width: int) -> tuple[np.ndarray, np.ndarray
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, state, work):
+def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, state, work, ids, n_ids):
     """One batch step's compiled pass before the engine steps; returns how many still run.
 
     Args:
@@ -109,25 +122,32 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
       fixed: per-simulation inputs (model id, nominal params, true params, law id, law
         params, reference, sensor-noise tones and counts, u_max, bias, steps and counts,
         tones and counts, u_guard, t_final, rho_T, true_out: metrics and logs use the true
-        plant's output, as ``run_block``'s flag).
+        plant's output, as ``run_block``'s flag; reference group: the first simulation
+        with the same reference rows, ``_groups``).
       state: per-simulation controller state and metrics (z, u, u_prev, per, glob).
       work: per-simulation scratch kept for ``log_rows`` (meas, y, ydot, yd, yd1, yd2, f,
         binv, zdot, sg, margin, dist, e, true y, true ẏ, true f, true B⁻¹).
+      ids, n_ids: the simulations to visit, ``ids[:n_ids]`` (at least those still running).
+        Loading each index keeps LLVM from strength-reducing the ~40 per-simulation row
+        addresses into induction variables, which it spilled to the stack and updated for
+        every simulation visited: a pass over 256 stopped simulations took 4.6 us with
+        ``for s in range(nsim)``, 1.0 us this way.
     """
     running, status, done, warn0, t_before = run
     qpos, qvel, ctrl, applied, d_time, warning = bound[0], bound[1], bound[2], bound[3], bound[4], bound[5]
     (model_id, mpar, tpar, law_id, lpar, ref, noise, n_noise, u_max, bias, fsteps, n_fsteps, tones, n_tones,
-     u_guard, t_final, rho_T, true_out) = fixed
+     u_guard, t_final, rho_T, true_out, ref_group) = fixed
     z, u, u_prev, per, glob = state
     meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
-    nsim = running.shape[0]
     nv = qpos.shape[1]
     nu = u.shape[1]
     nz = z.shape[1]
     nsig = sg.shape[1]
     t = step * h
     n_running = 0
-    for s in range(nsim):
+    ref_src = -1  # a simulation whose (yd, yd1, yd2) rows hold its reference at t
+    for k in range(n_ids):
+        s = ids[k]
         if running[s] == 0:
             continue
         if check_prev:
@@ -148,10 +168,21 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
                 applied[s, j] = dist_s[j]
             if step % K == 0:
                 y_s, ydot_s, yd_s, u_s, zdot_s = row(y, s), row(ydot, s), row(yd, s), row(u, s), row(zdot, s)
-                m = cl.controller_eval(model_id, row(mpar, s), law_id, row(lpar, s), row(ref, s),
-                                       head(noise, s, n_noise[s]), row(u_max, s), t, row(qpos, s), row(qvel, s),
-                                       row(z, s), row(meas, s), y_s, ydot_s, yd_s, row(yd1, s), row(yd2, s),
-                                       row(f, s), row(binv, s), u_s, zdot_s, row(sg, s))
+                yd1_s, yd2_s = row(yd1, s), row(yd2, s)
+                # The reference once per batch step for the simulations whose reference rows are
+                # the same bits (a copy of the same function's values: results unchanged).
+                if ref_src >= 0 and ref_group[s] == ref_group[ref_src]:
+                    for i in range(yd_s.shape[0]):
+                        yd_s[i] = yd[ref_src, i]
+                        yd1_s[i] = yd1[ref_src, i]
+                        yd2_s[i] = yd2[ref_src, i]
+                else:
+                    cl.reference_eval(row(ref, s), t, yd_s, yd1_s, yd2_s)
+                    ref_src = s
+                m = cl.controller_given_ref(model_id, row(mpar, s), law_id, row(lpar, s), head(noise, s, n_noise[s]),
+                                            row(u_max, s), t, row(qpos, s), row(qvel, s), row(z, s), row(meas, s),
+                                            y_s, ydot_s, yd_s, yd1_s, yd2_s, row(f, s), row(binv, s), u_s, zdot_s,
+                                            row(sg, s))
                 margin[s] = m
                 band = sg[s, nsig - 1]
                 if m <= 0.0:
@@ -355,13 +386,14 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     noise, n_noise = _stack([sc.noise for sc in scenarios], 4)
     fsteps, n_fsteps = _stack([sc.forces.steps for sc in scenarios], 3)
     tones, n_tones = _stack([sc.forces.tones for sc in scenarios], 4)
+    fixed_ref = np.stack([sc.reference for sc in scenarios])
     fixed = (cl.MODEL_IDS[sc0.model], np.tile(nominal.params.as_array(), (nsim, 1)), tpars, sc0.law.LAW_ID,
-             np.stack([sc.law_params.as_array(ny) for sc in scenarios]), np.stack([sc.reference for sc in scenarios]),
+             np.stack([sc.law_params.as_array(ny) for sc in scenarios]), fixed_ref,
              noise, n_noise, np.stack([sc.u_max for sc in scenarios]),
              np.stack([sc.forces.bias for sc in scenarios]), fsteps, n_fsteps, tones, n_tones,
              np.array([sc.u_guard for sc in scenarios], dtype=float),
              np.array([0.9 * sc.duration for sc in scenarios]),
-             np.array([float(sc.law_params.rho_T) for sc in scenarios]), true_out)
+             np.array([float(sc.law_params.rho_T) for sc in scenarios]), true_out, _groups(fixed_ref))
     nz = sc0.law.state_size(ny)
     metrics = [cl.new_metrics(ny) for _ in scenarios]
     state = (np.stack([sc.law.initial_state(ny).astype(float) for sc in scenarios]), np.zeros((nsim, nu)),
@@ -444,49 +476,114 @@ def _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_record
     blocks = [[] for _ in range(nsim)]
     flags = [None] * nsim
     rows = np.zeros(nsim, dtype=np.int64)
-    ids = None
+    ids = np.arange(nsim, dtype=np.int32)
     n_running = nsim
     step = 0
-    while step < n_total and n_running:
-        n = min(block, n_total - step)
-        logbuf = np.empty((nsim, rows_per_block, layout.width))
-        rows[:] = 0
-        pending = False
-        for j in range(n):
-            st = step + j
-            tick = st % K == 0 and (st // K) % log_every == 0
-            now = pre_step(st, pending, True, tick, h, K, run, bound, fixed, state, work)
-            pending = False
-            if now != n_running:
-                n_running = now
-                ids = None if now == nsim else np.flatnonzero(running).astype(np.int32)
-            if not now:
-                break
-            if tick:
-                batch.forward(ids)
-                log_rows(st, h, K, run, bound, fixed, state, work, rows, logbuf, cols)
-            _step(batch, ids, run, errors)
-            pending = True
-        if pending:
-            n_running = pre_step(step + n, True, False, False, h, K, run, bound, fixed, state, work)
-            ids = None if n_running == nsim else np.flatnonzero(running).astype(np.int32)
-        step += n
-        for s in range(nsim):
-            r = int(rows[s])
-            if r:
-                chunk = logbuf[s, :r].copy()
-                if keep_records:
-                    blocks[s].append(chunk)
-                else:
-                    blocks[s] = [chunk[-1:]]
-                if sinks[s] is not None:
-                    sinks[s].rows(chunk)
-        if intr.flag and n_running:
-            for s in np.flatnonzero(running):
-                flags[s] = intr.flag
-            running[:] = 0
-            n_running = 0
+    _current.batch = _Current(batch, ids, run, errors)
+    try:
+        while step < n_total and n_running:
+            n = min(block, n_total - step)
+            logbuf = np.empty((nsim, rows_per_block, layout.width))
+            rows[:] = 0
+            pending, n_running = run_steps(step, n, n_running, h, K, log_every, run, bound, fixed, state, work,
+                                           rows, logbuf, cols, ids)
+            if pending:
+                now = pre_step(step + n, True, False, False, h, K, run, bound, fixed, state, work, ids, n_running)
+                if now != n_running:
+                    n_running = now
+                    ids[:now] = np.flatnonzero(running)
+            step += n
+            for s in range(nsim):
+                r = int(rows[s])
+                if r:
+                    chunk = logbuf[s, :r].copy()
+                    if keep_records:
+                        blocks[s].append(chunk)
+                    else:
+                        blocks[s] = [chunk[-1:]]
+                    if sinks[s] is not None:
+                        sinks[s].rows(chunk)
+            if intr.flag and n_running:
+                for s in np.flatnonzero(running):
+                    flags[s] = intr.flag
+                running[:] = 0
+                n_running = 0
+    finally:
+        _current.batch = None
     return blocks, flags
+
+
+class _Current:
+    """The Python side of the batch ``run_steps`` is stepping (its ``objmode`` calls)."""
+
+    def __init__(self, batch, ids, run, errors):
+        self.batch, self.ids, self.run, self.errors = batch, ids, run, errors
+        self.nsim = ids.shape[0]
+
+    def running(self, nid: int):
+        """The ids ``mujoco.batch`` takes: None for all, else the first nid of ``ids``."""
+        return None if nid == self.nsim else self.ids[:nid]
+
+
+_current = threading.local()
+"""Per thread (a Dask worker may run batches on several): the batch being stepped."""
+
+
+def _forward(nid: int) -> None:
+    cur = _current.batch
+    cur.batch.forward(cur.running(nid))
+
+
+def _batch_step(nid: int) -> None:
+    cur = _current.batch
+    _step(cur.batch, cur.running(nid), cur.run, cur.errors)
+
+
+@njit(cache=True, inline="always")
+def _running_ids(running, ids):
+    n = 0
+    for s in range(running.shape[0]):
+        if running[s]:
+            ids[n] = s
+            n += 1
+
+
+# numba notes at compile time that the objmode calls hold the GIL (the passes between them do not).
+warnings.filterwarnings("ignore", message="Code running in object mode won't allow parallel execution",
+                        category=NumbaWarning)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def run_steps(step0, n, n_running, h, K, log_every, run, bound, fixed, state, work, rows, logbuf, cols, ids):
+    """Up to n batch steps from step0 in compiled code; returns (pending, n_running).
+
+    Each step: ``pre_step``; at a log tick ``Batch.forward`` and ``log_rows``; ``Batch.step``.
+    The two batch calls are the only Python in the loop (``objmode``: 0.5-0.7 us per entry
+    measured, on the simulations in ``ids[:n_running]``); a Python loop calling ``pre_step``
+    paid numba's dispatch of its ~50 array arguments at every step instead (10.4 us per
+    call measured with every simulation stopped). pending: the last step taken still has
+    to be checked.
+    """
+    running = run[0]
+    pending = False
+    for j in range(n):
+        st = step0 + j
+        tick = st % K == 0 and (st // K) % log_every == 0
+        now = pre_step(st, pending, True, tick, h, K, run, bound, fixed, state, work, ids, n_running)
+        pending = False
+        if now != n_running:
+            n_running = now
+            _running_ids(running, ids)
+        if now == 0:
+            break
+        if tick:
+            with objmode():
+                _forward(n_running)
+            log_rows(st, h, K, run, bound, fixed, state, work, rows, logbuf, cols)
+        with objmode():
+            _batch_step(n_running)
+        pending = True
+    return pending, n_running
 
 
 def _step(batch, ids, run, errors: dict) -> None:

@@ -7,8 +7,8 @@ how the plant is advanced:
 - ``plant_output``: the controller's nominal output map (y, ẏ, f, B⁻¹) by model id;
 - ``reference_eval``: y_d and its two derivatives (sinusoid per output);
 - ``forces_eval``: generalized-force disturbance D(t) (bias + steps + tones);
-- ``controller_eval``: measurement (with sensor noise) → output map → reference → law →
-  actuator limit, returning the law's boundary margin;
+- ``controller_eval``: reference, then measurement (with sensor noise) → output map → law →
+  actuator limit (``controller_given_ref``), returning the law's boundary margin;
 - ``metrics_update``: the run metrics, accumulated on any time grid.
 
 Array conventions: tones are rows ``[channel, amplitude, omega, phase]`` (value
@@ -89,6 +89,16 @@ def controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel,
     Writes the measured state ``meas`` (2 nv: q then q̇, with sensor noise), the output and
     reference, u (clipped to ±u_max), ż and the law's signals; returns the law's margin.
     """
+    reference_eval(ref, t, yd, yd1, yd2)
+    return controller_given_ref(model_id, mpar, law_id, lpar, noise, u_max, t, q, qvel, z, meas, y, ydot, yd, yd1,
+                                yd2, f, binv, u, zdot, sg)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def controller_given_ref(model_id, mpar, law_id, lpar, noise, u_max, t, q, qvel, z,
+                         meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg):
+    """``controller_eval`` with (yd, yd1, yd2) already holding the reference at t: the batch
+    pass evaluates a reference once per batch step for the simulations that share it."""
     nv = q.shape[0]
     for j in range(nv):
         meas[j] = q[j]
@@ -98,7 +108,6 @@ def controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel,
     else:
         tones_eval(noise, t, meas)
         plant_output(model_id, mpar, meas[:nv], meas[nv:], y, ydot, f, binv)
-    reference_eval(ref, t, yd, yd1, yd2)
     margin = law_step(law_id, lpar, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
     for a in range(u.shape[0]):
         if u[a] > u_max[a]:

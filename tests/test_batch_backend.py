@@ -42,10 +42,16 @@ GROUPS = {
                           for e, m in [(0.002, 1.0), (0.05, [1.2, 0.8]), (1.0, 1.0)]],
     # multisine + bias disturbance, payload mismatch (structural: the group's compiled model)
     "arm-disturbed": [load("arm-nfctsm-disturbed", f"disturbance.amplitude={a}") for a in (0.0, 2.0, [1.0, 3.0])],
-    # a MuJoCo warning (the engine resets its state): huge steps with the |u| guard off
+    # a MuJoCo warning (the engine resets its state): huge steps with the |u| guard off; every
+    # step is a block (h > runner.BLOCK_SECONDS), and the first simulation is the first to stop
     "arm-warning": [load("arm-computed-torque", "simulation.timestep=0.2", "simulation.u_guard=1e300",
                          "logging.rate_hz=5",
-                         f"controller.kp={k}", duration=20.0) for k in (100.0, 1e8)],
+                         f"controller.kp={k}", duration=20.0) for k in (1e8, 100.0)],
+    # references that differ (the batch pass evaluates a reference once per group of equal
+    # ones): interleaved, with a simulation of a shared reference that stops first (|u| guard)
+    "arm-references": [load("arm-nfctsm", f"reference.amplitude={a}", f"controller.epsilon={e}")
+                       for a, e in [(1.0, 0.002), (0.5, 0.002), (1.0, 0.0005), (0.5, 0.01), (1.0, 0.01),
+                                    ([1.0, 0.7], 0.002)]],
     # the other model and a funnel law
     "car-funnel": [load("car-funnel-blr2018", "simulation.timestep=1e-4", f"disturbance.mismatch.mass_scale={m}",
                         duration=0.05) for m in (1.0, 1.5)],
@@ -63,8 +69,13 @@ def test_batched_runs_equal_one_by_one_runs_bit_for_bit(name):
         assert [b.status for b in batched] == ["completed", "completed", "diverged", "completed"]
     if name == "arm-boundary-held":
         assert {b.status for b in batched} >= {"boundary", "completed"}
+    if name == "arm-references":
+        assert [b.status for b in batched] == ["completed", "completed", "diverged", "completed", "completed",
+                                               "completed"]
+        assert len({b.records[-1, 1:].tobytes() for b in batched}) == len(batched)
     if name == "arm-warning":
-        assert any("MuJoCo warning" in b.message for b in batched)
+        assert all("MuJoCo warning" in b.message for b in batched)
+        assert batched[0].t_end < batched[1].t_end  # the other simulation runs on after the first stops
 
 
 def test_non_persistent_batch_and_threads_give_the_same_results():
