@@ -4,18 +4,21 @@ Target (issue 6): per simulation step, a batched sweep (``harness.batch_backend.
 disturbance, controller, checks, metrics and log rows of every simulation, then
 ``Batch.step``) costs at most 1.2x stepping the same ``mujoco.batch.Batch`` (same model,
 timestep, integrator, nsim, threads, persistent) with a trivial controller (``ctrl = 0``
-written from Python every step). Both are timed back to back in this process, best of
-``--repeat``; setup (compiling the model, making the batch) is outside the timings. The
-target ratio is measured as the harness runs, with MuJoCo's profiling timers off on both
+written from Python every step). Both are timed back to back in this process, ``--repeat``
+pairs; the figure is the median of the pairs' ratios (the shared machine's speed drifts by
+several per cent between runs, which a ratio of two separate best-ofs picks up), and the
+ratio of the best of each is printed too; setup (compiling the model, making the batch) is
+outside the timings. The target ratio is measured as the harness runs, with MuJoCo's profiling timers off on both
 sides (``harness.capi.engine_timers_off``); the same pair with the bindings' default timer
 on both sides is printed too, since that timer is a third of a step here.
 
-Also prints the controller's own cost (the same compiled ``controller_eval`` +
-``metrics_update`` per simulation with no engine), so the ratio can be split into the law's
+Also prints the controller's own cost (the same compiled ``controller_given_ref`` +
+``metrics_update`` per simulation, the reference once per step as the batch pass evaluates
+it for simulations that share one, with no engine), so the ratio can be split into the law's
 arithmetic, which any controller must pay, and the batching's overhead.
 
     .venv/bin/python bench/batch_bench.py [--scenario arm-nfctsm] [--nsim 256] [--steps 4000]
-        [--threads 1] [--repeat 3] [--set KEY=VALUE ...]
+        [--threads 1] [--repeat 7] [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -50,10 +53,12 @@ def _controller_only(nstep, h, K, model_id, mpar, law_id, lpar, ref, noise, u_ma
     acc = 0.0
     for k in range(0, nstep, K):
         t = k * h
+        # One reference per step, as the batch pass evaluates it for simulations sharing one.
+        cl.reference_eval(ref, t, yd, yd1, yd2)
         for s in range(nsim):
             u_s = row(u, s)
-            m = cl.controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, row(qpos, s), row(qvel, s),
-                                   row(z, s), meas, y, ydot, yd, yd1, yd2, f, binv, u_s, zdot, sg)
+            m = cl.controller_given_ref(model_id, mpar, law_id, lpar, noise, u_max, t, row(qpos, s), row(qvel, s),
+                                        row(z, s), meas, y, ydot, yd, yd1, yd2, f, binv, u_s, zdot, sg)
             for i in range(ny):
                 e[i] = y[i] - yd[i]
             cl.metrics_update(row(per, s), row(glob, s), t, K * h, e, sg[sg.shape[0] - 1], rho_T, u_s, row(u_prev, s),
@@ -83,7 +88,7 @@ def main():
     ap.add_argument("--nsim", type=int, default=256)
     ap.add_argument("--steps", type=int, default=4000, help="physics steps per simulation")
     ap.add_argument("--threads", type=int, default=1, help="mujoco.batch threads (a sweep worker uses 1)")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=7, help="back-to-back pairs")
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
     args = ap.parse_args()
     base = scenario.load(args.scenario, args.overrides)
@@ -98,7 +103,8 @@ def main():
     _, true = runner.plants(base)
     model = true.model
 
-    best_bare = best_batch = best_ctrl = best_bare_t = best_batch_t = float("inf")
+    best_ctrl = float("inf")
+    pairs = {"off": [], "on": []}  # (bare, batched) seconds, measured back to back
 
     def batched() -> float:
         res = batch_backend.run_batch(scs, nthread=args.threads, keep_records=False)
@@ -109,12 +115,10 @@ def main():
     for _ in range(args.repeat):
         # MuJoCo as the bindings ship it: a profiling clock read at every engine stage.
         with capi.engine_timers_kept():
-            best_bare_t = min(best_bare_t, _bare_batch(model, base, args))
-            best_batch_t = min(best_batch_t, batched())
+            pairs["on"].append((_bare_batch(model, base, args), batched()))
         # As the harness runs: MuJoCo's profiling timers off (harness.capi.engine_timers_off).
         with capi.engine_timers_off():
-            best_bare = min(best_bare, _bare_batch(model, base, args))
-            best_batch = min(best_batch, batched())
+            pairs["off"].append((_bare_batch(model, base, args), batched()))
         # The law's arithmetic alone (no engine, so no timers).
         ny = base.ny
         nominal, _ = runner.plants(base)
@@ -138,22 +142,36 @@ def main():
         best_ctrl = min(best_ctrl, time.perf_counter() - t0)
 
     n = args.nsim * args.steps
-    bare, batch, ctrl_only, bare_t, batch_t = (1e6 * x / n for x in (best_bare, best_batch, best_ctrl, best_bare_t,
-                                                                    best_batch_t))
+    us = lambda x: 1e6 * x / n  # noqa: E731  (seconds -> us per simulation step)
+    ctrl_only = us(best_ctrl)
     print(f"scenario {base.name}: nsim {args.nsim}, {args.steps} steps each, integrator {base.integrator}, "
           f"timestep {base.timestep:g} s, control period {base.control_period:g} s, {args.threads} thread(s), "
-          f"logging 100 Hz rows, best of {args.repeat}")
-    print("  as the harness runs (MuJoCo's profiling timers off, both sides):")
-    print(f"    mujoco.batch, ctrl = 0 from Python : {bare:.3f} us per simulation step ({best_bare:.3f} s)")
-    print(f"    batched sweep (run_batch)          : {batch:.3f} us per simulation step ({best_batch:.3f} s)")
-    print(f"    the law alone, no engine           : {ctrl_only:.3f} us per simulation step")
-    print(f"    ratio batched / bare               : {batch / bare:.3f} (target <= 1.2)")
-    print(f"    ratio without the law's arithmetic : {(batch - ctrl_only) / bare:.3f}")
-    print("  MuJoCo's default (the bindings' profiling timer on, both sides):")
-    print(f"    mujoco.batch, ctrl = 0 from Python : {bare_t:.3f} us per simulation step ({best_bare_t:.3f} s)")
-    print(f"    batched sweep (run_batch)          : {batch_t:.3f} us per simulation step ({best_batch_t:.3f} s)")
-    print(f"    ratio batched / bare               : {batch_t / bare_t:.3f}")
-    print(f"  the harness's timer-free batched sweep against the default mujoco.batch: {batch / bare_t:.3f}")
+          f"logging 100 Hz rows, {args.repeat} back-to-back pairs")
+    summary = {}
+    for key, title in (("off", "as the harness runs (MuJoCo's profiling timers off, both sides)"),
+                       ("on", "MuJoCo's default (the bindings' profiling timer on, both sides)")):
+        bare_s, batch_s = (np.array(x) for x in zip(*pairs[key]))
+        ratios = batch_s / bare_s
+        bare, batch = us(bare_s.min()), us(batch_s.min())
+        summary[key] = (bare, batch)
+        print(f"  {title}:")
+        print(f"    mujoco.batch, ctrl = 0 from Python : {bare:.3f} us per simulation step, best "
+              f"({bare_s.min():.3f} s)")
+        print(f"    batched sweep (run_batch)          : {batch:.3f} us per simulation step, best "
+              f"({batch_s.min():.3f} s)")
+        if key == "off":
+            print(f"    the law alone, no engine           : {ctrl_only:.3f} us per simulation step")
+        # The machine's speed drifts between and within runs (shared host): each pair is
+        # measured back to back, and the median pair is the figure; best/best is shown too.
+        print(f"    ratio batched / bare, median pair  : {np.median(ratios):.3f} (pairs {ratios.min():.3f} .. "
+              f"{ratios.max():.3f})" + (" (target <= 1.2)" if key == "off" else ""))
+        print(f"    ratio of the best of each          : {batch / bare:.3f}")
+        if key == "off":
+            print(f"    ratio without the law's arithmetic : {np.median((batch_s - best_ctrl) / bare_s):.3f} "
+                  "(median pair)")
+    print(f"  the harness's timer-free batched sweep against the default mujoco.batch (best of each): "
+          f"{summary['off'][1] / summary['on'][0]:.3f}")
+
 
 if __name__ == "__main__":
     main()
