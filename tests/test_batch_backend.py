@@ -86,6 +86,19 @@ def test_non_persistent_batch_and_threads_give_the_same_results():
             assert_same(a, b)
 
 
+def test_batches_run_side_by_side_in_threads_give_the_same_results():
+    """run_steps reaches its batch through a per-thread context (a Dask worker may use threads)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    names = ["arm-gains-mass-noise", "arm-warning", "car-funnel", "arm-references"]
+    alone = [batch_backend.run_batch(GROUPS[n]) for n in names]
+    with ThreadPoolExecutor(len(names)) as pool:
+        together = list(pool.map(lambda n: batch_backend.run_batch(GROUPS[n]), names))
+    for a_group, t_group in zip(alone, together):
+        for a, t in zip(a_group, t_group):
+            assert_same(a, t)
+
+
 def test_batched_logs_carry_the_mjcf_the_one_by_one_run_compiles(tmp_path):
     """The log's model.xml is what runner.run compiles, so replay --verify re-runs it exactly."""
     scs = [load("arm-nfctsm", f"disturbance.mismatch.mass_scale={m}") for m in (1.0, [1.1, 0.7])]
