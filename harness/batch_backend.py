@@ -485,13 +485,8 @@ def _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_record
             n = min(block, n_total - step)
             logbuf = np.empty((nsim, rows_per_block, layout.width))
             rows[:] = 0
-            pending, n_running = run_steps(step, n, n_running, h, K, log_every, run, bound, fixed, state, work,
-                                           rows, logbuf, cols, ids)
-            if pending:
-                now = pre_step(step + n, True, False, False, h, K, run, bound, fixed, state, work, ids, n_running)
-                if now != n_running:
-                    n_running = now
-                    ids[:now] = np.flatnonzero(running)
+            n_running = run_steps(step, n, n_running, h, K, log_every, run, bound, fixed, state, work, rows, logbuf,
+                                  cols, ids)
             step += n
             for s in range(nsim):
                 r = int(rows[s])
@@ -555,14 +550,13 @@ warnings.filterwarnings("ignore", message="Code running in object mode won't all
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def run_steps(step0, n, n_running, h, K, log_every, run, bound, fixed, state, work, rows, logbuf, cols, ids):
-    """Up to n batch steps from step0 in compiled code; returns (pending, n_running).
+    """Up to n batch steps from step0 in compiled code, the last one checked; returns n_running.
 
     Each step: ``pre_step``; at a log tick ``Batch.forward`` and ``log_rows``; ``Batch.step``.
     The two batch calls are the only Python in the loop (``objmode``: 0.5-0.7 us per entry
     measured, on the simulations in ``ids[:n_running]``); a Python loop calling ``pre_step``
     paid numba's dispatch of its ~50 array arguments at every step instead (10.4 us per
-    call measured with every simulation stopped). pending: the last step taken still has
-    to be checked.
+    call measured with every simulation stopped).
     """
     running = run[0]
     pending = False
@@ -583,7 +577,12 @@ def run_steps(step0, n, n_running, h, K, log_every, run, bound, fixed, state, wo
         with objmode():
             _batch_step(n_running)
         pending = True
-    return pending, n_running
+    if pending:  # check the block's last step
+        now = pre_step(step0 + n, True, False, False, h, K, run, bound, fixed, state, work, ids, n_running)
+        if now != n_running:
+            n_running = now
+            _running_ids(running, ids)
+    return n_running
 
 
 def _step(batch, ids, run, errors: dict) -> None:
