@@ -12,6 +12,12 @@ outside the timings. The target ratio is measured as the harness runs, with MuJo
 sides (``harness.capi.engine_timers_off``); the same pair with the bindings' default timer
 on both sides is printed too, since that timer is a third of a step here.
 
+The batched figure is split into the time inside ``Batch.step`` (timed by wrapping
+``batch_backend._step``, two clock reads per batch step) and the rest (the compiled pass and
+the Python around the batch's calls), so it shows whether the engine itself is slowed by the
+harness (cache) or the excess is the pass. Pairs alternate which side runs first, so a
+machine whose speed drifts during a pair does not favour one side.
+
 Also prints the controller's own cost (the same compiled ``controller_given_ref`` +
 ``metrics_update`` per simulation, the reference once per step as the batch pass evaluates
 it for simulations that share one, with no engine), so the ratio can be split into the law's
@@ -106,19 +112,41 @@ def main():
     best_ctrl = float("inf")
     pairs = {"off": [], "on": []}  # (bare, batched) seconds, measured back to back
 
+    in_step = [0.0]  # seconds inside Batch.step during the current batched run
+    step = batch_backend._step
+
+    def timed_step(batch, ids, run, errors):
+        t0 = time.perf_counter()
+        try:
+            step(batch, ids, run, errors)
+        finally:
+            in_step[0] += time.perf_counter() - t0
+
+    batch_backend._step = timed_step
+    engine_share = []  # (seconds in Batch.step, seconds of the batched run), timers off
+
     def batched() -> float:
+        in_step[0] = 0.0
         res = batch_backend.run_batch(scs, nthread=args.threads, keep_records=False)
         bad = [r for r in res if r.status != "completed" or r.steps != args.steps]
         assert not bad, bad[0].message
         return res[0].metrics["wall_time"] * args.nsim
 
-    for _ in range(args.repeat):
+    def pair(k: int) -> tuple[float, float]:
+        """(bare, batched) seconds back to back, the first side alternating with k."""
+        if k % 2:
+            b = batched()
+            return _bare_batch(model, base, args), b
+        return _bare_batch(model, base, args), batched()
+
+    for k in range(args.repeat):
         # MuJoCo as the bindings ship it: a profiling clock read at every engine stage.
         with capi.engine_timers_kept():
-            pairs["on"].append((_bare_batch(model, base, args), batched()))
+            pairs["on"].append(pair(k))
         # As the harness runs: MuJoCo's profiling timers off (harness.capi.engine_timers_off).
         with capi.engine_timers_off():
-            pairs["off"].append((_bare_batch(model, base, args), batched()))
+            pairs["off"].append(pair(k))
+            engine_share.append((in_step[0], pairs["off"][-1][1]))
         # The law's arithmetic alone (no engine, so no timers).
         ny = base.ny
         nominal, _ = runner.plants(base)
@@ -169,6 +197,12 @@ def main():
         if key == "off":
             print(f"    ratio without the law's arithmetic : {np.median((batch_s - best_ctrl) / bare_s):.3f} "
                   "(median pair)")
+            inside, total = (np.array(x) for x in zip(*engine_share))
+            print(f"    batched, inside Batch.step         : {us(np.median(inside)):.3f} us per simulation step "
+                  f"(median; bare {us(np.median(bare_s)):.3f}), ratio to bare {np.median(inside / bare_s):.3f} "
+                  "(median pair)")
+            print(f"    batched, pass and Python around it : {us(np.median(total - inside)):.3f} us per simulation "
+                  "step (median)")
     print(f"  the harness's timer-free batched sweep against the default mujoco.batch (best of each): "
           f"{summary['off'][1] / summary['on'][0]:.3f}")
 
