@@ -18,9 +18,9 @@ the Python around the batch's calls), so it shows whether the engine itself is s
 harness (cache) or the excess is the pass. Pairs alternate which side runs first, so a
 machine whose speed drifts during a pair does not favour one side.
 
-Also prints the controller's own cost (the same compiled ``controller_given_ref`` +
-``metrics_update`` per simulation, the reference once per step as the batch pass evaluates
-it for simulations that share one, with no engine), so the ratio can be split into the law's
+Also prints the controller's own cost (the same compiled ``controller_given_time`` +
+``metrics_update`` per simulation, the reference and the law's terms of t alone once per
+step as the batch pass evaluates them for simulations that share them, with no engine), so the ratio can be split into the law's
 arithmetic, which any controller must pay, and the batching's overhead.
 
     .venv/bin/python bench/batch_bench.py [--scenario arm-nfctsm] [--nsim 256] [--steps 4000]
@@ -37,6 +37,7 @@ import mujoco.batch
 import numpy as np
 from numba import njit
 
+from controllers.kernels import law_time
 from harness import batch_backend, capi, closedloop as cl, runner, scenario
 from harness.views import borrow, row
 
@@ -59,12 +60,14 @@ def _controller_only(nstep, h, K, model_id, mpar, law_id, lpar, ref, noise, u_ma
     acc = 0.0
     for k in range(0, nstep, K):
         t = k * h
-        # One reference per step, as the batch pass evaluates it for simulations sharing one.
+        # One reference and one set of the law's terms of t alone per step, as the batch pass
+        # evaluates them for simulations sharing their parameters.
         cl.reference_eval(ref, t, yd, yd1, yd2)
+        tt = law_time(law_id, lpar, ny, t)
         for s in range(nsim):
             u_s = row(u, s)
-            m = cl.controller_given_ref(model_id, mpar, law_id, lpar, noise, u_max, t, row(qpos, s), row(qvel, s),
-                                        row(z, s), meas, y, ydot, yd, yd1, yd2, f, binv, u_s, zdot, sg)
+            m = cl.controller_given_time(model_id, mpar, law_id, lpar, tt, noise, u_max, t, row(qpos, s),
+                                         row(qvel, s), row(z, s), meas, y, ydot, yd, yd1, yd2, f, binv, u_s, zdot, sg)
             for i in range(ny):
                 e[i] = y[i] - yd[i]
             cl.metrics_update(row(per, s), row(glob, s), t, K * h, e, sg[sg.shape[0] - 1], rho_T, u_s, row(u_prev, s),

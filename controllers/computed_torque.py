@@ -47,10 +47,23 @@ def signals(ny: int) -> dict[str, int]:
     return {"tau": ny, "band": 1}
 
 
+def time_params(ny: int) -> tuple[int, int]:
+    """The slice of ``Params.as_array`` that ``time_terms`` reads (ρ0, ρ_T, κ, T_f)."""
+    return 2 * ny, 2 * ny + 4
+
+
 @njit(cache=True, inline="always", error_model="numpy")
-def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+def time_terms(par, ny, t):
+    """What the kernel needs of t alone: (ρ(t), unused, unused)."""
+    r, _ = rho(par[2 * ny], par[2 * ny + 1], par[2 * ny + 2], par[2 * ny + 3], t)
+    return r, 0.0, 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+    """One evaluation, given ``tt = time_terms(par, ny, t)``."""
     ny = y.shape[0]
-    sg[ny], _ = rho(par[2 * ny], par[2 * ny + 1], par[2 * ny + 2], par[2 * ny + 3], t)
+    sg[ny] = tt[0]
     v = np.empty(ny)
     for i in range(ny):
         tau = yd2[i] - par[ny + i] * (ydot[i] - yd1[i]) - par[i] * (y[i] - yd[i])

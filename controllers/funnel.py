@@ -16,6 +16,7 @@ from numba import njit
 
 from controllers.band import BandParams
 from controllers.base import no_initial_state, no_state_names, no_state_size, positive
+from controllers.performance import psi, rho
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -45,6 +46,19 @@ class FunnelParams(BandParams):
 
 # A funnel law has no internal state.
 state_size, initial_state, state_names = no_state_size, no_initial_state, no_state_names
+
+
+def time_params(ny: int) -> tuple[int, int]:
+    """The slice of ``Params.as_array`` that ``time_terms`` reads (ψ0, ψ∞, a, ρ0, ρ_T, κ, T_f)."""
+    return 0, 7
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def time_terms(par, ny, t):
+    """What the kernel needs of t alone: (ψ(t), ρ(t), φ = 1/ψ(t))."""
+    ps, _ = psi(par[0], par[1], par[2], t)
+    r, _ = rho(par[3], par[4], par[5], par[6], t)
+    return ps, r, 1.0 / ps
 
 
 @njit(cache=True, error_model="numpy")

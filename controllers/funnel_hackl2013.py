@@ -19,11 +19,11 @@ from numba import njit
 
 from controllers import funnel
 from controllers.funnel import FunnelParams, alpha_gain, norm2
-from controllers.performance import psi, rho
 
 LAW_ID = 3
 NAME = "funnel-hackl2013"
 state_size, initial_state, state_names = funnel.state_size, funnel.initial_state, funnel.state_names
+time_params, time_terms = funnel.time_params, funnel.time_terms
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -48,12 +48,12 @@ def signals(ny: int) -> dict[str, int]:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+def kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+    """One evaluation, given ``tt = time_terms(par, ny, t)``."""
     ny = y.shape[0]
-    ps, _ = psi(par[0], par[1], par[2], t)
-    sg[3], _ = rho(par[3], par[4], par[5], par[6], t)
+    ps, phi = tt[0], tt[2]
+    sg[3] = tt[1]
     sg[2] = ps
-    phi = 1.0 / ps
     e = y - yd
     edot = ydot - yd1
     k0, m0 = alpha_gain(phi * math.sqrt(norm2(e)))

@@ -2,6 +2,12 @@
 
 ``law_step(law_id, ...)`` calls the law's kernel; numba compiles the whole if-chain once,
 so the engine loop, the ODE right-hand side and batched runs share one compiled law.
+
+A law's evaluation is split in two: ``law_time`` (the terms that depend on t alone, such as
+ρ(t) and ψ(t), a 3-tuple) and ``law_given_time`` (the rest). ``law_step`` is the two in a
+row; the batch pass evaluates ``law_time`` once per batch step for the simulations whose
+``time_params`` entries are the same bits, which gives the same values as each evaluating
+its own.
 """
 
 from __future__ import annotations
@@ -12,13 +18,33 @@ from controllers import computed_torque, funnel_bir2021, funnel_blr2018, funnel_
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def law_step(law_id, par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+def law_time(law_id, par, ny, t):
+    """(a, b, c): what law ``law_id``'s kernel needs of t alone (the law's ``time_terms``)."""
     if law_id == 0:
-        return nfctsm.kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+        return nfctsm.time_terms(par, ny, t)
     if law_id == 1:
-        return funnel_blr2018.kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+        return funnel_blr2018.time_terms(par, ny, t)
     if law_id == 2:
-        return funnel_bir2021.kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+        return funnel_bir2021.time_terms(par, ny, t)
     if law_id == 3:
-        return funnel_hackl2013.kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
-    return computed_torque.kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+        return funnel_hackl2013.time_terms(par, ny, t)
+    return computed_torque.time_terms(par, ny, t)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def law_given_time(law_id, par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+    if law_id == 0:
+        return nfctsm.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    if law_id == 1:
+        return funnel_blr2018.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    if law_id == 2:
+        return funnel_bir2021.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    if law_id == 3:
+        return funnel_hackl2013.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    return computed_torque.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def law_step(law_id, par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+    return law_given_time(law_id, par, law_time(law_id, par, y.shape[0], t), y, ydot, yd, yd1, yd2, f, binv, z, u,
+                          zdot, sg)

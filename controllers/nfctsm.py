@@ -111,15 +111,27 @@ def sig(z, a):
     return math.copysign(abs(z) ** a, z) if z != 0.0 else 0.0
 
 
+def time_params(ny: int) -> tuple[int, int]:
+    """The slice of ``Params.as_array`` that ``time_terms`` reads (ρ0, ρ_T, κ, T_f)."""
+    return 4 * ny + 5, 4 * ny + 9
+
+
 @njit(cache=True, inline="always", error_model="numpy")
-def kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+def time_terms(par, ny, t):
+    """What the kernel needs of t alone: (ρ(t), φ = 1/ρ(t), unused)."""
+    b = 4 * ny
+    r, _ = rho(par[b + 5], par[b + 6], par[b + 7], par[b + 8], t)
+    return r, 1.0 / r, 0.0
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
+    """One evaluation, given ``tt = time_terms(par, ny, t)``."""
     ny = y.shape[0]
     b = 4 * ny
     g1, g2, p1, p2, eps = par[b], par[b + 1], par[b + 2], par[b + 3], par[b + 4]
-    rho0, rho_T, kappa, Tf = par[b + 5], par[b + 6], par[b + 7], par[b + 8]
     printed = par[b + 9] == 1.0
-    r, _ = rho(rho0, rho_T, kappa, Tf, t)
-    phi = 1.0 / r
+    r, phi = tt[0], tt[1]
     margin = 1.0
     for i in range(ny):
         margin = min(margin, 1.0 - phi * abs(y[i] - yd[i]))

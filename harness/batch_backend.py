@@ -9,9 +9,10 @@ Each batch step is
 
 1. one compiled pass over the batch axis (``pre_step``): the previous step's checks, then
    for every running simulation what ``engine_backend.run_block`` does before ``mj_step``:
-   D(t) into ``qfrc_applied``; at control steps the reference (evaluated once for the
-   simulations that share it, copied to the others), the controller
-   (``closedloop.controller_given_ref``), the boundary / finite / |u| guard checks,
+   D(t) into ``qfrc_applied``; at control steps the reference and the law's terms of t
+   alone (``kernels.law_time``: ρ(t), ψ(t)), each evaluated once for the simulations that
+   share its parameters, the controller (``closedloop.controller_given_time``), the
+   boundary / finite / |u| guard checks,
    ``closedloop.metrics_update``, ``ctrl`` and z ← z + K h ż;
 2. at log ticks, ``Batch.forward`` and a second pass (``log_rows``) that writes the log row
    (with the true model's residual at the engine's qacc) before advancing z, as run_block does;
@@ -43,6 +44,7 @@ from numba import njit, objmode
 from numba.core.errors import NumbaWarning
 
 import models
+from controllers.kernels import law_time
 from harness import closedloop as cl
 from harness import capi
 from harness import engine_backend as eb
@@ -123,7 +125,8 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
         params, reference, sensor-noise tones and counts, u_max, bias, steps and counts,
         tones and counts, u_guard, t_final, rho_T, true_out: metrics and logs use the true
         plant's output, as ``run_block``'s flag; reference group: the first simulation
-        with the same reference rows, ``_groups``).
+        with the same reference rows, ``_groups``; time group: the same for the law's
+        ``time_params`` entries).
       state: per-simulation controller state and metrics (z, u, u_prev, per, glob).
       work: per-simulation scratch kept for ``log_rows`` (meas, y, ydot, yd, yd1, yd2, f,
         binv, zdot, sg, margin, dist, e, true y, true ẏ, true f, true B⁻¹).
@@ -136,7 +139,7 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
     running, status, done, warn0, t_before = run
     qpos, qvel, ctrl, applied, d_time, warning = bound[0], bound[1], bound[2], bound[3], bound[4], bound[5]
     (model_id, mpar, tpar, law_id, lpar, ref, noise, n_noise, u_max, bias, fsteps, n_fsteps, tones, n_tones,
-     u_guard, t_final, rho_T, true_out, ref_group) = fixed
+     u_guard, t_final, rho_T, true_out, ref_group, time_group) = fixed
     z, u, u_prev, per, glob = state
     meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
     nv = qpos.shape[1]
@@ -146,6 +149,9 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
     t = step * h
     n_running = 0
     ref_src = -1  # a simulation whose (yd, yd1, yd2) rows hold its reference at t
+    time_src = -1  # the simulation whose law terms of t alone ``tt`` holds
+    tt = (0.0, 0.0, 0.0)
+    ny = y.shape[1]
     for k in range(n_ids):
         s = ids[k]
         if running[s] == 0:
@@ -179,10 +185,14 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
                 else:
                     cl.reference_eval(row(ref, s), t, yd_s, yd1_s, yd2_s)
                     ref_src = s
-                m = cl.controller_given_ref(model_id, row(mpar, s), law_id, row(lpar, s), head(noise, s, n_noise[s]),
-                                            row(u_max, s), t, row(qpos, s), row(qvel, s), row(z, s), row(meas, s),
-                                            y_s, ydot_s, yd_s, yd1_s, yd2_s, row(f, s), row(binv, s), u_s, zdot_s,
-                                            row(sg, s))
+                # Likewise the law's terms of t alone (ρ(t), ψ(t)): the same function of the same bits.
+                if time_src < 0 or time_group[s] != time_group[time_src]:
+                    tt = law_time(law_id, row(lpar, s), ny, t)
+                    time_src = s
+                m = cl.controller_given_time(model_id, row(mpar, s), law_id, row(lpar, s), tt,
+                                             head(noise, s, n_noise[s]), row(u_max, s), t, row(qpos, s), row(qvel, s),
+                                             row(z, s), row(meas, s), y_s, ydot_s, yd_s, yd1_s, yd2_s, row(f, s),
+                                             row(binv, s), u_s, zdot_s, row(sg, s))
                 margin[s] = m
                 band = sg[s, nsig - 1]
                 if m <= 0.0:
@@ -387,13 +397,16 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     fsteps, n_fsteps = _stack([sc.forces.steps for sc in scenarios], 3)
     tones, n_tones = _stack([sc.forces.tones for sc in scenarios], 4)
     fixed_ref = np.stack([sc.reference for sc in scenarios])
+    lpars = np.stack([sc.law_params.as_array(ny) for sc in scenarios])
+    lo, hi = sc0.law.time_params(ny)
     fixed = (cl.MODEL_IDS[sc0.model], np.tile(nominal.params.as_array(), (nsim, 1)), tpars, sc0.law.LAW_ID,
-             np.stack([sc.law_params.as_array(ny) for sc in scenarios]), fixed_ref,
+             lpars, fixed_ref,
              noise, n_noise, np.stack([sc.u_max for sc in scenarios]),
              np.stack([sc.forces.bias for sc in scenarios]), fsteps, n_fsteps, tones, n_tones,
              np.array([sc.u_guard for sc in scenarios], dtype=float),
              np.array([0.9 * sc.duration for sc in scenarios]),
-             np.array([float(sc.law_params.rho_T) for sc in scenarios]), true_out, _groups(fixed_ref))
+             np.array([float(sc.law_params.rho_T) for sc in scenarios]), true_out, _groups(fixed_ref),
+             _groups(lpars[:, lo:hi]))
     nz = sc0.law.state_size(ny)
     metrics = [cl.new_metrics(ny) for _ in scenarios]
     state = (np.stack([sc.law.initial_state(ny).astype(float) for sc in scenarios]), np.zeros((nsim, nu)),

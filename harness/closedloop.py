@@ -8,7 +8,8 @@ how the plant is advanced:
 - ``reference_eval``: y_d and its two derivatives (sinusoid per output);
 - ``forces_eval``: generalized-force disturbance D(t) (bias + steps + tones);
 - ``controller_eval``: reference, then measurement (with sensor noise) → output map → law →
-  actuator limit (``controller_given_ref``), returning the law's boundary margin;
+  actuator limit (``controller_given_ref``, which evaluates the law's terms of t alone and
+  calls ``controller_given_time``), returning the law's boundary margin;
 - ``metrics_update``: the run metrics, accumulated on any time grid.
 
 Array conventions: tones are rows ``[channel, amplitude, omega, phase]`` (value
@@ -24,7 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from controllers.kernels import law_step
+from controllers.kernels import law_given_time, law_time
 from models import mass_on_car, two_link_arm
 
 MODEL_IDS = {"two_link_arm": 0, "mass_on_car": 1}
@@ -99,6 +100,15 @@ def controller_given_ref(model_id, mpar, law_id, lpar, noise, u_max, t, q, qvel,
                          meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg):
     """``controller_eval`` with (yd, yd1, yd2) already holding the reference at t: the batch
     pass evaluates a reference once per batch step for the simulations that share it."""
+    return controller_given_time(model_id, mpar, law_id, lpar, law_time(law_id, lpar, yd.shape[0], t), noise, u_max,
+                                 t, q, qvel, z, meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def controller_given_time(model_id, mpar, law_id, lpar, tt, noise, u_max, t, q, qvel, z,
+                          meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg):
+    """``controller_given_ref`` with the law's terms of t alone given (``kernels.law_time``):
+    the batch pass evaluates them once per batch step for the simulations that share them."""
     nv = q.shape[0]
     for j in range(nv):
         meas[j] = q[j]
@@ -108,7 +118,7 @@ def controller_given_ref(model_id, mpar, law_id, lpar, noise, u_max, t, q, qvel,
     else:
         tones_eval(noise, t, meas)
         plant_output(model_id, mpar, meas[:nv], meas[nv:], y, ydot, f, binv)
-    margin = law_step(law_id, lpar, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    margin = law_given_time(law_id, lpar, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
     for a in range(u.shape[0]):
         if u[a] > u_max[a]:
             u[a] = u_max[a]

@@ -52,6 +52,12 @@ GROUPS = {
     "arm-references": [load("arm-nfctsm", f"reference.amplitude={a}", f"controller.epsilon={e}")
                        for a, e in [(1.0, 0.002), (0.5, 0.002), (1.0, 0.0005), (0.5, 0.01), (1.0, 0.01),
                                     ([1.0, 0.7], 0.002)]],
+    # the law's terms of t alone (rho(t), psi(t): evaluated once per group of equal band
+    # parameters) differing, interleaved, with a simulation of a shared band that stops first
+    "arm-bands": [load("arm-nfctsm", f"controller.Tf={tf}", f"controller.epsilon={e}")
+                  for tf, e in [(1.0, 0.002), (0.5, 0.002), (1.0, 0.0005), (0.5, 0.01), (1.0, 0.01)]],
+    "arm-funnel-bands": [load("arm-funnel-bir2021", f"controller.decay={a}", f"controller.psi0={p}")
+                         for a, p in [(2.0, 3.0), (4.0, 3.0), (2.0, 3.0), (2.0, 2.5)]],
     # the other model and a funnel law
     "car-funnel": [load("car-funnel-blr2018", "simulation.timestep=1e-4", f"disturbance.mismatch.mass_scale={m}",
                         duration=0.05) for m in (1.0, 1.5)],
@@ -73,6 +79,12 @@ def test_batched_runs_equal_one_by_one_runs_bit_for_bit(name):
         assert [b.status for b in batched] == ["completed", "completed", "diverged", "completed", "completed",
                                                "completed"]
         assert len({b.records[-1, 1:].tobytes() for b in batched}) == len(batched)
+    if name == "arm-bands":
+        assert [b.status for b in batched] == ["completed", "completed", "diverged", "completed", "completed"]
+        assert len({b.records[-1, 1:].tobytes() for b in batched}) == len(batched)
+    if name == "arm-funnel-bands":
+        assert batched[0].records.tobytes() == batched[2].records.tobytes()  # the same run twice
+        assert len({b.records[-1, 1:].tobytes() for b in batched}) == 3
     if name == "arm-warning":
         assert all("MuJoCo warning" in b.message for b in batched)
         assert batched[0].t_end < batched[1].t_end  # the other simulation runs on after the first stops
