@@ -163,6 +163,9 @@ def cmd_replay(args) -> int:
         v = out["verify"]
         if v["versions_differ"]:
             print("  recorded with other versions: " + ", ".join(f"{k} {a} (now {b})" for k, (a, b) in v["versions_differ"].items()))
+        if v["harness_differs"]:
+            built = ", ".join(f"{k} {a} (now {b})" for k, (a, b) in v["harness_differs"].items())
+            print(f"  written by another harness build: {built}; compared bit for bit all the same")
         print(f"  verify: {'PASS' if v['passed'] else 'FAIL'} (bit-identical: {v['bit_identical']}, worst relative "
               f"difference {v['worst_relative_diff']:.3g}, tolerance {v['tolerance']:g})")
         for topic, fields in v["channels"].items():

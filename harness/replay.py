@@ -5,7 +5,10 @@ and ``nominal.xml`` attachments (not from the current files), then compares ever
 signal. On the same machine and versions the run is deterministic, so the comparison must
 be bit-identical; when the log records other engine or library versions, that is reported
 first and differences up to ``CROSS_VERSION_TOLERANCE`` (relative to each field's scale,
-floor 1) are accepted.
+floor 1) are accepted. A log written by another harness build (``HARNESS_KEYS``: version,
+git commit) is reported as such (``harness_differs``) but still compared bit for bit: a
+change of the harness that changes its results is what verification exists to catch, and
+the report then says which build wrote the log.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from harness.mcaplog import read_log, read_summary
 
 CROSS_VERSION_TOLERANCE = 1e-6
 VERSION_KEYS = ("mujoco", "dm_control", "numpy", "scipy", "numba", "python", "platform")
+HARNESS_KEYS = ("harness", "git_commit")
 
 
 def summary(path) -> dict:
@@ -42,9 +46,10 @@ def summary(path) -> dict:
     }
 
 
-def version_differences(recorded: dict) -> dict:
+def version_differences(recorded: dict, keys=VERSION_KEYS) -> dict:
+    """{key: (recorded, now)} for the ``keys`` whose recorded value is not this process's."""
     now = runlog.versions()
-    return {k: (recorded.get(k), now.get(k)) for k in VERSION_KEYS if recorded.get(k) != now.get(k)}
+    return {k: (recorded.get(k), now.get(k)) for k in keys if recorded.get(k) != now.get(k)}
 
 
 def verify(path) -> dict:
@@ -60,6 +65,7 @@ def verify(path) -> dict:
     except (KeyError, AttributeError, UnicodeDecodeError) as exc:
         raise LogError(f"{path}: not a harness run log (missing {exc})") from None
     diffs = version_differences(data.metadata.get("versions", {}))
+    builds = version_differences(data.metadata.get("versions", {}), HARNESS_KEYS)
     sc = scenario.resolve(config, name)
     with tempfile.TemporaryDirectory() as tmp:
         result = runner.run(sc, backend, log_file=Path(tmp) / "verify.mcap", mjcf_xml=mjcf, nominal_xml=nominal)
@@ -93,7 +99,7 @@ def verify(path) -> dict:
     same_versions = not diffs
     tolerance = 0.0 if same_versions else CROSS_VERSION_TOLERANCE
     passed = identical if same_versions else worst <= tolerance
-    return {"log": str(path), "scenario": name, "backend": backend, "versions_differ": diffs,
+    return {"log": str(path), "scenario": name, "backend": backend, "versions_differ": diffs, "harness_differs": builds,
             "bit_identical": identical, "tolerance": tolerance, "worst_relative_diff": worst,
             "passed": passed, "status_logged": data.metadata.get("run", {}).get("status"),
             "status_now": result.status, "channels": channels}

@@ -61,22 +61,25 @@ def test_summary_without_reading_chunks(engine_run):
 def test_verify_passes_on_a_fresh_log(engine_run):
     _, r = engine_run
     v = replay.verify(r.log)
-    assert v["passed"] and v["bit_identical"] and not v["versions_differ"]
+    assert v["passed"] and v["bit_identical"] and not v["versions_differ"] and not v["harness_differs"]
 
 
-def _reencode_with_one_change(src: Path, dst: Path):
-    """A valid MCAP (fresh CRCs) with the same content except one logged value."""
+def _reencode_with_one_change(src: Path, dst: Path, *, value=True, versions=None):
+    """A valid MCAP (fresh CRCs) with the same content except one logged value (``value``)
+    and/or the recorded versions updated with ``versions``."""
     data = read_log(src)
     with RunLogWriter(dst) as w:
         for topic, widths in data.fields.items():
             w.add_channel(topic, widths)
         for name, rec in data.metadata.items():
+            if name == "versions" and versions:
+                rec = {**rec, **versions}
             w.metadata(name, rec)
         for name, blob in data.attachments.items():
             w.attachment(name, "application/xml", blob)
         for topic, fields in data.channels.items():
             arrays = {k: v.copy() for k, v in fields.items() if k != "t"}
-            if topic == "/tracking":
+            if topic == "/tracking" and value:
                 arrays["e"][len(arrays["e"]) // 2, 0] += 1e-9
             w.write(topic, fields["t"], **arrays)
         for ev in data.events:
@@ -95,6 +98,21 @@ def test_verify_fails_on_a_changed_value(engine_run, tmp_path):
     assert v["channels"]["/state"]["q"]["identical"]
     proc = run_cli("replay", str(bad), "--verify")
     assert proc.returncode == 1 and "FAIL" in proc.stdout
+
+
+def test_verify_names_another_harness_build_and_still_compares_bit_for_bit(engine_run, tmp_path):
+    _, r = engine_run
+    old = {"git_commit": "0" * 40}
+    same = _reencode_with_one_change(Path(r.log), tmp_path / "old_build.mcap", value=False, versions=old)
+    v = replay.verify(same)
+    assert v["passed"] and v["bit_identical"] and v["tolerance"] == 0.0 and not v["versions_differ"]
+    assert v["harness_differs"]["git_commit"][0] == "0" * 40
+    proc = run_cli("replay", str(same), "--verify")
+    assert proc.returncode == 0 and "written by another harness build: git_commit 0000" in proc.stdout
+    changed = _reencode_with_one_change(Path(r.log), tmp_path / "old_build_changed.mcap", versions=old)
+    v = replay.verify(changed)
+    assert not v["passed"] and v["tolerance"] == 0.0  # a build that changes results fails, and says why
+    assert "git_commit" in v["harness_differs"]
 
 
 def test_replay_cli_and_plot(engine_run, tmp_path):
