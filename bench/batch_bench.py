@@ -8,9 +8,10 @@ written from Python every step). Both are timed back to back in this process, ``
 pairs; the figure is the median of the pairs' ratios (the shared machine's speed drifts by
 several per cent between runs, which a ratio of two separate best-ofs picks up), and the
 ratio of the best of each is printed too; setup (compiling the model, making the batch) is
-outside the timings. The target ratio is measured as the harness runs, with MuJoCo's profiling timers off on both
-sides (``harness.capi.engine_timers_off``); the same pair with the bindings' default timer
-on both sides is printed too, since that timer is a third of a step here.
+outside the timings. The target ratio is measured as the harness runs, with MuJoCo's
+profiling timers off on both sides (``harness.capi.engine_timers_off``); the same pair with
+the bindings' default timer on both sides is printed too, since that timer is a third of a
+step here.
 
 The batched figure is split into the time inside ``Batch.step`` (timed by wrapping
 ``batch_backend._step``, two clock reads per batch step) and the rest (the compiled pass and
@@ -20,8 +21,9 @@ machine whose speed drifts during a pair does not favour one side.
 
 Also prints the controller's own cost (the same compiled ``controller_given_time`` +
 ``metrics_update`` per simulation, the reference and the law's terms of t alone once per
-step as the batch pass evaluates them for simulations that share them, with no engine), so the ratio can be split into the law's
-arithmetic, which any controller must pay, and the batching's overhead.
+step as the batch pass evaluates them for simulations that share them, with no engine), so
+the ratio can be split into the law's arithmetic, which any controller must pay, and the
+batching's overhead.
 
     .venv/bin/python bench/batch_bench.py [--scenario arm-nfctsm] [--nsim 256] [--steps 4000]
         [--threads 1] [--repeat 7] [--set KEY=VALUE ...]

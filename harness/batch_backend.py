@@ -12,8 +12,8 @@ Each batch step is
    D(t) into ``qfrc_applied``; at control steps the reference and the law's terms of t
    alone (``kernels.law_time``: ρ(t), ψ(t)), each evaluated once for the simulations that
    share its parameters, the controller (``closedloop.controller_given_time``), the
-   boundary / finite / |u| guard checks,
-   ``closedloop.metrics_update``, ``ctrl`` and z ← z + K h ż;
+   boundary / finite / |u| guard checks, ``closedloop.metrics_update``, ``ctrl`` and
+   z ← z + K h ż;
 2. at log ticks, ``Batch.forward`` and a second pass (``log_rows``) that writes the log row
    (with the true model's residual at the engine's qacc) before advancing z, as run_block does;
 3. ``Batch.step`` on the simulations still running.

@@ -7,9 +7,9 @@ how the plant is advanced:
 - ``plant_output``: the controller's nominal output map (y, ẏ, f, B⁻¹) by model id;
 - ``reference_eval``: y_d and its two derivatives (sinusoid per output);
 - ``forces_eval``: generalized-force disturbance D(t) (bias + steps + tones);
-- ``controller_eval``: reference, then measurement (with sensor noise) → output map → law →
-  actuator limit (``controller_given_ref``, which evaluates the law's terms of t alone and
-  calls ``controller_given_time``), returning the law's boundary margin;
+- ``controller_eval``: reference and the law's terms of t alone (``kernels.law_time``), then
+  measurement (with sensor noise) → output map → law → actuator limit
+  (``controller_given_time``), returning the law's boundary margin;
 - ``metrics_update``: the run metrics, accumulated on any time grid.
 
 Array conventions: tones are rows ``[channel, amplitude, omega, phase]`` (value
@@ -91,15 +91,6 @@ def controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel,
     reference, u (clipped to ±u_max), ż and the law's signals; returns the law's margin.
     """
     reference_eval(ref, t, yd, yd1, yd2)
-    return controller_given_ref(model_id, mpar, law_id, lpar, noise, u_max, t, q, qvel, z, meas, y, ydot, yd, yd1,
-                                yd2, f, binv, u, zdot, sg)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def controller_given_ref(model_id, mpar, law_id, lpar, noise, u_max, t, q, qvel, z,
-                         meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg):
-    """``controller_eval`` with (yd, yd1, yd2) already holding the reference at t: the batch
-    pass evaluates a reference once per batch step for the simulations that share it."""
     return controller_given_time(model_id, mpar, law_id, lpar, law_time(law_id, lpar, yd.shape[0], t), noise, u_max,
                                  t, q, qvel, z, meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg)
 
@@ -107,8 +98,9 @@ def controller_given_ref(model_id, mpar, law_id, lpar, noise, u_max, t, q, qvel,
 @njit(cache=True, inline="always", error_model="numpy")
 def controller_given_time(model_id, mpar, law_id, lpar, tt, noise, u_max, t, q, qvel, z,
                           meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg):
-    """``controller_given_ref`` with the law's terms of t alone given (``kernels.law_time``):
-    the batch pass evaluates them once per batch step for the simulations that share them."""
+    """``controller_eval`` with (yd, yd1, yd2) holding the reference at t and ``tt`` the law's
+    terms of t alone (``kernels.law_time``): the batch pass evaluates both once per batch step
+    for the simulations that share their parameters."""
     nv = q.shape[0]
     for j in range(nv):
         meas[j] = q[j]
