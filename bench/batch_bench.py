@@ -1,17 +1,18 @@
 """Benchmark: the batched engine backend against bare ``mujoco.batch`` stepping of the same batch.
 
 Target (issue 6): per simulation step, a batched sweep (``harness.batch_backend.run_batch``:
-disturbance, controller, checks, metrics and log rows of every simulation, then
-``Batch.step``) costs at most 1.2x stepping the same ``mujoco.batch.Batch`` (same model,
-timestep, integrator, nsim, threads, persistent) with a trivial controller (``ctrl = 0``
-written from Python every step). Both are timed back to back in this process, ``--repeat``
-pairs; the figure is the median of the pairs' ratios (the shared machine's speed drifts by
-several per cent between runs, which a ratio of two separate best-ofs picks up), and the
-ratio of the best of each is printed too; setup (compiling the model, making the batch) is
-outside the timings. The target ratio is measured as the harness runs, with MuJoCo's
-profiling timers off on both sides (``harness.capi.engine_timers_off``); the same pair with
-the bindings' default timer on both sides is printed too, since that timer is a third of a
-step here.
+disturbance, controller, checks, metrics and log rows of every simulation, then ``Batch.step``)
+costs at most 1.2x stepping the same ``mujoco.batch.Batch`` (same model, timestep, integrator,
+nsim, threads, persistent mode: by default one MjData per thread, as the sweep and
+``mujoco.batch`` itself run; ``--persistent`` one per simulation on both sides) with a trivial
+controller (``ctrl = 0`` written from Python every step). Both are timed back to back in this
+process, ``--repeat`` pairs; the figure is the median of the pairs' ratios (the shared machine's
+speed drifts by several per cent between runs, which a ratio of two separate best-ofs picks up),
+and the ratio of the best of each is printed too; setup (compiling the model, making the batch)
+is outside the timings. The target ratio is measured as the harness runs, with MuJoCo's
+profiling timers off on both sides (``harness.capi.engine_timers_off``); the same pair with the
+bindings' default timer on both sides is printed too, since that timer is a third of a step
+here.
 
 The batched figure is split into the time inside ``Batch.step`` (timed by wrapping
 ``batch_backend._step``, two clock reads per batch step) and the rest (the compiled pass and
@@ -26,7 +27,7 @@ the ratio can be split into the law's arithmetic, which any controller must pay,
 batching's overhead.
 
     .venv/bin/python bench/batch_bench.py [--scenario arm-nfctsm] [--nsim 256] [--steps 4000]
-        [--threads 1] [--repeat 7] [--set KEY=VALUE ...]
+        [--threads 1] [--persistent] [--repeat 7] [--set KEY=VALUE ...]
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ def _controller_only(nstep, h, K, model_id, mpar, law_id, lpar, ref, noise, u_ma
 
 def _bare_batch(model, base, args) -> float:
     """Seconds for ``args.steps`` steps of a fresh batch with ctrl = 0 written from Python each step."""
-    b = mujoco.batch.Batch(model, args.nsim, args.threads, persistent=True)
+    b = mujoco.batch.Batch(model, args.nsim, args.threads, persistent=args.persistent)
     b.bind("qpos")[...] = base.qpos0
     b.bind("qvel")[...] = base.qvel0
     ctrl = b.bind("ctrl")
@@ -99,6 +100,8 @@ def main():
     ap.add_argument("--nsim", type=int, default=256)
     ap.add_argument("--steps", type=int, default=4000, help="physics steps per simulation")
     ap.add_argument("--threads", type=int, default=1, help="mujoco.batch threads (a sweep worker uses 1)")
+    ap.add_argument("--persistent", action="store_true",
+                    help="one MjData per simulation on both sides (default: one per thread, as a sweep runs)")
     ap.add_argument("--repeat", type=int, default=7, help="back-to-back pairs")
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
     args = ap.parse_args()
@@ -132,7 +135,7 @@ def main():
 
     def batched() -> float:
         in_step[0] = 0.0
-        res = batch_backend.run_batch(scs, nthread=args.threads, keep_records=False)
+        res = batch_backend.run_batch(scs, nthread=args.threads, keep_records=False, persistent=args.persistent)
         bad = [r for r in res if r.status != "completed" or r.steps != args.steps]
         assert not bad, bad[0].message
         return res[0].metrics["wall_time"] * args.nsim
@@ -179,7 +182,8 @@ def main():
     ctrl_only = us(best_ctrl)
     print(f"scenario {base.name}: nsim {args.nsim}, {args.steps} steps each, integrator {base.integrator}, "
           f"timestep {base.timestep:g} s, control period {base.control_period:g} s, {args.threads} thread(s), "
-          f"logging 100 Hz rows, {args.repeat} back-to-back pairs")
+          f"logging 100 Hz rows, {'persistent' if args.persistent else 'non-persistent'} batch, "
+          f"{args.repeat} back-to-back pairs")
     summary = {}
     for key, title in (("off", "as the harness runs (MuJoCo's profiling timers off, both sides)"),
                        ("on", "MuJoCo's default (the bindings' profiling timer on, both sides)")):

@@ -338,7 +338,7 @@ class _Plants:
 
 
 def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthread: int = 1,
-              keep_records: bool = True, persistent: bool = True) -> list[runner.RunResult]:
+              keep_records: bool = True, persistent: bool = False) -> list[runner.RunResult]:
     """Runs scenarios of one ``group_key`` together on the engine backend.
 
     Args:
@@ -349,9 +349,12 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
         caller's thread.
       keep_records: keep every log row in the results (False: only the last row, which is
         what a diverged run's final state needs; bounds memory in long sweeps).
-      persistent: one MjData per simulation (``mujoco.batch``'s persistent mode, the
-        default); False shares one per thread, which measured ~10 % faster here and gives
-        the same results (tested).
+      persistent: True keeps one MjData per simulation (``mujoco.batch``'s persistent
+        mode); False, the default (as it is ``mujoco.batch``'s), steps every simulation's
+        state rows on one MjData per thread. Same results bit for bit (tested on every
+        group of tests/test_batch_backend.py); non-persistent measured 2-9 % faster per
+        simulation step here (arm and car, Euler and RK4, nsim 256), its 256 MjData no
+        longer competing for the cache.
 
     Returns:
       One RunResult per scenario, in order; ``wall_time`` is the batch's wall time divided by

@@ -90,10 +90,13 @@ def test_batched_runs_equal_one_by_one_runs_bit_for_bit(name):
         assert batched[0].t_end < batched[1].t_end  # the other simulation runs on after the first stops
 
 
-def test_non_persistent_batch_and_threads_give_the_same_results():
-    scs = GROUPS["arm-gains-mass-noise"]
+@pytest.mark.parametrize("name", ["arm-gains-mass-noise", "arm-warning"])
+def test_persistent_batch_and_threads_give_the_same_results(name):
+    """The default batch (one MjData per thread) against one MjData per simulation, and 2 threads:
+    on a group with per-simulation masses and a divergence, and one where MuJoCo warns and resets."""
+    scs = GROUPS[name]
     ref = batch_backend.run_batch(scs)
-    for kwargs in ({"persistent": False}, {"nthread": 2}):
+    for kwargs in ({"persistent": True}, {"nthread": 2}, {"persistent": True, "nthread": 2}):
         for a, b in zip(ref, batch_backend.run_batch(scs, **kwargs)):
             assert_same(a, b)
 
