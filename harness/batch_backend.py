@@ -351,8 +351,8 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
         what a diverged run's final state needs; bounds memory in long sweeps).
       persistent: True keeps one MjData per simulation (``mujoco.batch``'s persistent
         mode); False, the default (as it is ``mujoco.batch``'s), steps every simulation's
-        state rows on one MjData per thread. Same results bit for bit (checked on every
-        group of tests/test_batch_backend.py, tested on two); non-persistent measured 2-9 %
+        state rows on one MjData per thread. Same results bit for bit (tested on every
+        group of tests/test_batch_backend.py); non-persistent measured 2-9 %
         faster per simulation step here (arm and car, Euler and RK4, nsim 256): no
         per-simulation MjData competing for the cache.
 

@@ -90,13 +90,17 @@ def test_batched_runs_equal_one_by_one_runs_bit_for_bit(name):
         assert batched[0].t_end < batched[1].t_end  # the other simulation runs on after the first stops
 
 
-@pytest.mark.parametrize("name", ["arm-gains-mass-noise", "arm-warning"])
+@pytest.mark.parametrize("name", GROUPS)
 def test_persistent_batch_and_threads_give_the_same_results(name):
-    """The default batch (one MjData per thread) against one MjData per simulation, and 2 threads:
-    on a group with per-simulation masses and a divergence, and one where MuJoCo warns and resets."""
+    """The default batch (one MjData per thread) against one MjData per simulation on every group;
+    2 threads too on a group with per-simulation masses and a divergence, and on one where MuJoCo
+    warns and resets."""
     scs = GROUPS[name]
     ref = batch_backend.run_batch(scs)
-    for kwargs in ({"persistent": True}, {"nthread": 2}, {"persistent": True, "nthread": 2}):
+    variants = [{"persistent": True}]
+    if name in ("arm-gains-mass-noise", "arm-warning"):
+        variants += [{"nthread": 2}, {"persistent": True, "nthread": 2}]
+    for kwargs in variants:
         for a, b in zip(ref, batch_backend.run_batch(scs, **kwargs)):
             assert_same(a, b)
 
