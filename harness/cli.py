@@ -7,9 +7,12 @@ Bad input is reported in one line on stderr, never as a traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import signal
 import sys
+import threading
 
 from harness.errors import HarnessError, InputError
 
@@ -409,17 +412,54 @@ def _fmt2(x):
     return "-" if x is None else f"{x:.2f}"
 
 
-def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+@contextlib.contextmanager
+def _noting_sigint():
+    """Python's SIGINT behaviour (KeyboardInterrupt), noting that the signal came; yields the notes.
+
+    A KeyboardInterrupt raised inside an extension module's initialization comes out as another
+    exception: pybind11 turns it into ``ImportError: initialization failed``, which a Ctrl-C in
+    the first second of ``harness run`` (its lazy ``import mujoco``) produced as a 30-line
+    traceback and exit 1, the code of a failed check (4 of 30 signals at random start-up times,
+    and the reliability campaign's signals row). Only where SIGINT still has Python's default
+    handler, in the main thread; restored after, for in-process callers.
+    """
+    seen: list[int] = []
+    if threading.current_thread() is not threading.main_thread() or \
+            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
+        yield seen
+        return
+
+    def handler(signum, frame):
+        seen.append(signum)
+        signal.default_int_handler(signum, frame)
+
+    signal.signal(signal.SIGINT, handler)
     try:
-        return args.func(args)
-    except HarnessError as exc:
-        print(f"harness: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print("harness: interrupted", file=sys.stderr)
-        return 130
+        yield seen
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
+def _interrupted() -> int:
+    print("harness: interrupted", file=sys.stderr)
+    return 130
+
+
+def main(argv=None) -> int:
+    with _noting_sigint() as sigint:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        try:
+            return args.func(args)
+        except KeyboardInterrupt:
+            return _interrupted()
+        except Exception as exc:
+            if sigint:  # what a Ctrl-C became on its way out (see _noting_sigint): still an interrupt
+                return _interrupted()
+            if isinstance(exc, HarnessError):
+                print(f"harness: error: {exc}", file=sys.stderr)
+                return exc.exit_code
+            raise
 
 
 if __name__ == "__main__":

@@ -80,3 +80,37 @@ def test_find_max_period_reports_bounds_that_do_not_bracket():
     assert proc.returncode == 0 and "stable up to the upper bound" in proc.stdout
     proc = run_cli("run", "arm-nfctsm", "--duration", "0.02", "--find-max-period", "--period-bounds", "1e-3", "1e-2")
     assert proc.returncode == 1 and "unstable already at the lower bound" in proc.stdout
+
+
+def _import_interrupted_by_ctrl_c(args):
+    """What pybind11 makes of a KeyboardInterrupt inside an extension's initialization."""
+    import os
+    import signal
+    import time
+
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(5)  # the handler raises KeyboardInterrupt here
+    except KeyboardInterrupt:
+        raise ImportError("initialization failed") from None
+    raise AssertionError("no SIGINT arrived")
+
+
+def _plain_import_error(args):
+    raise ImportError("initialization failed")
+
+
+def test_ctrl_c_that_became_another_exception_exits_130(monkeypatch, capsys):
+    """A Ctrl-C during harness run's lazy ``import mujoco`` came out as ImportError: exit 130, one
+    line; the same ImportError without a signal is still a traceback (not hidden as an interrupt)."""
+    import signal
+
+    from harness import cli
+
+    monkeypatch.setattr(cli, "cmd_list", _import_interrupted_by_ctrl_c)
+    assert cli.main(["list"]) == 130
+    assert capsys.readouterr().err == "harness: interrupted\n"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    monkeypatch.setattr(cli, "cmd_list", _plain_import_error)
+    with pytest.raises(ImportError):
+        cli.main(["list"])
