@@ -1,13 +1,12 @@
 """Compiled dispatch over the registered laws: one entry point for every backend.
 
-``law_step(law_id, ...)`` calls the law's kernel; numba compiles the whole if-chain once,
-so the engine loop, the ODE right-hand side and batched runs share one compiled law.
-
-A law's evaluation is split in two: ``law_time`` (the terms that depend on t alone, such as
-ρ(t) and ψ(t), a 3-tuple) and ``law_given_time`` (the rest). ``law_step`` is the two in a
-row; the batch pass evaluates ``law_time`` once per batch step for the simulations whose
-``time_params`` entries are the same bits, which gives the same values as each evaluating
-its own.
+A law's evaluation is split in two: ``law_time(law_id, ...)`` (the terms that depend on t
+alone, such as ρ(t) and ψ(t), a 3-tuple) and ``law_given_time(law_id, ...)`` (the rest, the
+law's kernel). numba compiles each if-chain once, so the engine loop, the ODE right-hand side
+(both through ``closedloop.controller_eval``, which calls the two in a row) and batched runs
+share one compiled law; the batch pass evaluates ``law_time`` once per batch step for the
+simulations whose ``time_params`` entries are the same bits, which gives the same values as
+each evaluating its own.
 """
 
 from __future__ import annotations
@@ -42,9 +41,3 @@ def law_given_time(law_id, par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, 
     if law_id == 3:
         return funnel_hackl2013.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
     return computed_torque.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def law_step(law_id, par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
-    return law_given_time(law_id, par, law_time(law_id, par, y.shape[0], t), y, ydot, yd, yd1, yd2, f, binv, z, u,
-                          zdot, sg)

@@ -21,7 +21,8 @@ def _eval(par, t, x, u_ext, dist):
     ref = np.array([[1.0, 1.0, 0.0, 0.0], [1.0, 2.0, 0.0, 0.0]])
     cl.reference_eval(ref, t, yd, yd1, yd2)
     u, zdot, sg = np.empty(2), np.empty(3), np.empty(3 * NY + 1)
-    margin = kernels.law_step(nfctsm.LAW_ID, par, t, y, yd_, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    tt = kernels.law_time(nfctsm.LAW_ID, par, NY, t)
+    margin = kernels.law_given_time(nfctsm.LAW_ID, par, tt, y, yd_, yd, yd1, yd2, f, binv, z, u, zdot, sg)
     assert margin > 0
     M = binv  # fully actuated: B⁻¹ = M
     tau = np.linalg.solve(M, u_ext)
@@ -94,6 +95,6 @@ def test_boundary_margin():
     y = np.array([1.02, 0.0])  # |x1| > ρ(0) = 1.01
     z = np.zeros(3)
     u, zdot, sg = np.empty(2), np.empty(3), np.empty(7)
-    m = kernels.law_step(0, par, 0.0, y, np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2), np.zeros(2),
-                         np.eye(2), z, u, zdot, sg)
+    m = kernels.law_given_time(0, par, kernels.law_time(0, par, NY, 0.0), y, np.zeros(2), np.zeros(2), np.zeros(2),
+                               np.zeros(2), np.zeros(2), np.eye(2), z, u, zdot, sg)
     assert m <= 0
