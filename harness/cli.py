@@ -101,9 +101,14 @@ def build_parser() -> argparse.ArgumentParser:
     rr.add_argument("--json", action="store_true", help="print the report data as JSON")
     rr.set_defaults(func=cmd_reproduce)
 
-    rc = sub.add_parser("recover", help="salvage a truncated or unfinished log into a valid MCAP")
+    rc = sub.add_parser("recover", help="salvage a truncated or unfinished log into a valid MCAP",
+                        description="Salvage every intact record of a truncated, unfinished (.partial) or "
+                                    "damaged log into a new MCAP, and say what is missing (gaps per channel, "
+                                    "dropped chunks, the run record's counts). OUTPUT must not exist; the input "
+                                    "is never modified.")
     rc.add_argument("input", help="damaged or .partial log")
-    rc.add_argument("output", help="where to write the salvaged MCAP")
+    rc.add_argument("output", help="where to write the salvaged MCAP (a new file)")
+    rc.add_argument("--force", action="store_true", help="replace OUTPUT if it is an existing regular file")
     rc.add_argument("--json", action="store_true")
     rc.set_defaults(func=cmd_recover)
 
@@ -153,13 +158,17 @@ def cmd_replay(args) -> int:
         print(json.dumps(out, indent=2, default=_json_default))
         return rc
     s = out["summary"]
+    t_end = s["t_end"]
     print(f"{s['log']}\n  scenario {s['scenario']} on {s['backend']}: {s['status']}"
-          + (f" ({s['message']})" if s["message"] else "") + f", t_end {s['t_end']}")
+          + (f" ({s['message']})" if s["message"] else "")
+          + f", t_end {_num(t_end) if isinstance(t_end, (int, float)) else t_end}")
     if s["metrics"]:
-        m = s["metrics"]
-        print(f"  max |e| {m['max_abs_error']}, final |e| {m['final_abs_error']}, peak |u| {m['peak_abs_u']:.4g}, "
-              f"energy {m['control_energy']:.4g}, violations {m['constraint']['violations']}")
+        print("  " + _metrics_line(s["metrics"]))
     print("  channels: " + ", ".join(f"{k} {v}" for k, v in s["channels"].items()))
+    if s["problems"]:
+        print("  salvaged, incomplete:" if s["salvaged"] else "  inconsistent:")
+        for line in s["problems"]:
+            print(f"    {line}")
     for f in out.get("figures", []):
         print(f"  figure {f}")
     if "verify" in out:
@@ -169,12 +178,37 @@ def cmd_replay(args) -> int:
         if v["harness_differs"]:
             built = ", ".join(f"{k} {a} (now {b})" for k, (a, b) in v["harness_differs"].items())
             print(f"  written by another harness build: {built}; compared bit for bit all the same")
-        print(f"  verify: {'PASS' if v['passed'] else 'FAIL'} (bit-identical: {v['bit_identical']}, worst relative "
-              f"difference {v['worst_relative_diff']:.3g}, tolerance {v['tolerance']:g})")
+        for note in v["notes"]:
+            print(f"  note: {note}")
+        print(f"  verify: {'PASS' if v['passed'] else 'FAIL'} ({v['compared']} values compared, bit-identical: "
+              f"{v['bit_identical']}, worst relative difference {v['worst_relative_diff']:.3g}, "
+              f"tolerance {v['tolerance']:g})")
+        for line in v["problems"][:20]:
+            print(f"    {line}")
+        if len(v["problems"]) > 20:
+            print(f"    ... and {len(v['problems']) - 20} more (--json lists them all)")
         for topic, fields in v["channels"].items():
             worst = max((d["max_abs_diff"] for d in fields.values()), default=0.0)
             print(f"    {topic}: largest difference {worst:.3g}")
     return rc
+
+
+def _num(x) -> str:
+    """A number for text output: 4 significant digits, or what it is when it is not one."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return "-" if x is None else str(x)
+    return f"{x:.4g}"
+
+
+def _metrics_line(m: dict) -> str:
+    """The headline metrics of a log, whatever the metrics record holds (it may be old or damaged)."""
+    def nums(v):
+        return ", ".join(_num(x) for x in v) if isinstance(v, list) else _num(v)
+
+    c = m.get("constraint") if isinstance(m.get("constraint"), dict) else {}
+    return (f"max |e| {nums(m.get('max_abs_error'))}, final |e| {nums(m.get('final_abs_error'))}, "
+            f"peak |u| {_num(m.get('peak_abs_u'))}, energy {_num(m.get('control_energy'))}, "
+            f"violations {nums(c.get('violations'))}")
 
 
 def cmd_reproduce(args) -> int:
@@ -209,14 +243,17 @@ def cmd_recover(args) -> int:
     src, dst = Path(args.input), Path(args.output)
     if not src.is_file():
         raise LogError(f"log not found: {src}")
-    if dst.resolve() == src.resolve():
-        raise LogError("recover needs a different output path than its input")
-    counts = recover(src, dst)
+    salvage = recover(src, dst, force=args.force)
     if args.json:
-        print(json.dumps({"input": str(src), "output": str(dst), "kept": counts}, indent=2))
-    else:
-        print(f"salvaged {sum(counts.values())} messages into {dst}: "
-              + ", ".join(f"{k} {v}" for k, v in counts.items()))
+        print(json.dumps({"input": str(src), "output": str(dst), **salvage.to_json()}, indent=2))
+        return 0
+    counts = salvage.kept
+    print(f"salvaged {sum(counts.values())} messages into {dst}: " + ", ".join(f"{k} {v}" for k, v in counts.items()))
+    problems = salvage.describe()
+    if problems:
+        print("  incomplete:" if not salvage.data_complete else "  note:")
+        for line in problems:
+            print(f"    {line}")
     return 0
 
 

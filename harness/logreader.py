@@ -32,11 +32,11 @@ from mcap.opcode import Opcode
 from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, Header,
                           Metadata, MetadataIndex, Schema, Statistics)
 
-from harness.errors import LogError
+from harness.errors import InputError, LogError
 from harness.logformat import (DATA_END_SIZE, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FOOTER_SIZE, MAGIC,
                                MESSAGE_ENCODING, MSG_HEADER, REC_HEADER, SCHEMA_ENCODING,
                                ChannelFormat, FormatError, attachment_crc_ok, chunk_data,
-                               decode_event, decode_metadata, fields_from_schema, iter_records,
+                               decode_event, decode_metadata, encode_metadata, fields_from_schema, iter_records,
                                open_mcap_writer, opname, parse)
 
 _SUMMARY_OPCODES = {Opcode.FOOTER, Opcode.DATA_END, Opcode.CHUNK_INDEX, Opcode.ATTACHMENT_INDEX,
@@ -177,7 +177,87 @@ def read_summary(path) -> dict:
     }
 
 
-def recover(in_path, out_path) -> dict[str, int]:
+SALVAGE_RECORD = "salvage"
+"""Metadata record :func:`recover` adds: what was kept, what is missing and why the walk stopped."""
+SALVAGED_STATUS = "salvaged"
+"""Run status :func:`recover` writes into a surviving ``run`` record when data are missing."""
+GAP_FACTOR = 1.5
+"""A data channel has a gap where two kept messages are further apart than this many times its
+median spacing. Data channels are written at one fixed rate, so a lost chunk shows as a spacing
+of two or more periods; the last row, at t_end, may only come sooner than the grid."""
+
+
+@dataclasses.dataclass
+class Salvage:
+    """What :func:`recover` kept and what it knows to be missing.
+
+    Attributes:
+        kept: topic -> messages kept, for every channel recovered.
+        gaps: topic -> ``[(t_before, t_after, missing), ...]``: sim times [s] of the kept
+            messages on either side of each hole in a data channel, and about how many
+            messages at the channel's rate are missing between them.
+        dropped_chunks: ``{"offset", "start", "end"}`` for every chunk that failed its checks
+            (start/end: its messages' sim-time range [s] from the chunk's header, None when
+            that header does not parse).
+        promised: topic -> messages the input's ``run`` record says were written (None
+            without a run record, the run did not finish, or when it states no counts).
+        stopped: why the walk ended (the data section's end, a truncation, a record that does
+            not parse).
+        ended: the walk reached the data section's end (not truncated or cut short).
+        run_record: the input's ``run`` record survived.
+    """
+
+    kept: dict[str, int]
+    gaps: dict[str, list[tuple[float, float, int]]]
+    dropped_chunks: list[dict]
+    promised: dict[str, int] | None
+    stopped: str
+    ended: bool
+    run_record: bool = False
+
+    @property
+    def missing(self) -> dict[str, int]:
+        """topic -> messages the run record promised and the salvage lacks (empty without one)."""
+        if not self.promised:
+            return {}
+        return {t: n - self.kept.get(t, 0) for t, n in self.promised.items() if n != self.kept.get(t, 0)}
+
+    @property
+    def data_complete(self) -> bool:
+        """Every message the run record promises was kept, with no chunk dropped and no gap."""
+        return self.promised is not None and not self.missing and not self.dropped_chunks and not self.gaps
+
+    def to_json(self) -> dict:
+        return {"kept": self.kept, "gaps": {t: [list(g) for g in v] for t, v in self.gaps.items()},
+                "dropped_chunks": self.dropped_chunks, "promised": self.promised, "missing": self.missing,
+                "stopped": self.stopped, "ended": self.ended, "run_record": self.run_record,
+                "data_complete": self.data_complete}
+
+    def describe(self) -> list[str]:
+        """One line per problem (empty when the data are complete)."""
+        lines = []
+        for topic, gaps in self.gaps.items():
+            where = ", ".join(f"{a:.6g}-{b:.6g} s (~{n} missing)" for a, b, n in gaps[:5])
+            more = f" and {len(gaps) - 5} more" if len(gaps) > 5 else ""
+            lines.append(f"{topic} has {len(gaps)} gap{'s' if len(gaps) > 1 else ''}: {where}{more}")
+        for topic, n in self.missing.items():
+            lines.append(f"{topic}: {self.kept.get(topic, 0)} of the {self.promised[topic]} messages "
+                         f"the run record promises")
+        for c in self.dropped_chunks:
+            span = (f"sim time {c['start']:.6g}-{c['end']:.6g} s" if c["start"] is not None
+                    else "its time range unreadable")
+            lines.append(f"damaged chunk at offset {c['offset']} dropped ({span})")
+        if not self.run_record:
+            lines.append("no run record: the run did not finish, or its end was lost; "
+                         "status, steps and metrics are unknown")
+        elif self.promised is None:
+            lines.append("the run record states no message counts: whether data are missing is unknown")
+        if not self.ended:
+            lines.append(self.stopped)
+        return lines
+
+
+def recover(in_path, out_path, *, force: bool = False) -> Salvage:
     """Salvages an unfinished (``.partial``), truncated or damaged log into a valid MCAP.
 
     Walks the records from the start and keeps, in order, every schema, channel, metadata
@@ -185,21 +265,35 @@ def recover(in_path, out_path) -> dict[str, int]:
     (its messages). A chunk that fails its checks is dropped and the walk goes on after it;
     the walk stops at the data section's end, at a record that runs past the end of the file
     (the usual truncation) or at one that does not parse. Messages of a channel whose channel
-    record was lost are dropped. The output (written as ``<out>.recover.partial``, then
-    renamed) is written like a run log, so :func:`read_log` reads it.
+    record was lost are dropped.
+
+    What is missing is said, never hidden: a ``salvage`` metadata record (:class:`Salvage`,
+    ``to_json``) lists the gaps in each data channel, the dropped chunks, the counts the run
+    record promised and why the walk stopped; a surviving ``run`` record whose promised data
+    are not all there gets status ``salvaged`` (the original under ``recorded_status``).
+
+    The output is written through :func:`harness.safeout.write_new`: an existing ``out_path``
+    is never replaced (with ``force``, only a regular file is), and the input is never
+    opened for writing or deleted, whatever its name.
 
     Args:
         in_path: the damaged file.
-        out_path: where the valid MCAP goes (may be the same path).
+        out_path: where the valid MCAP goes; must not exist (or ``force``).
+        force: replace an existing regular file at ``out_path``.
 
     Returns:
-        topic -> messages kept, for every channel recovered.
+        What was kept and what is missing.
 
     Raises:
-        LogError: the input is not an MCAP (empty, no magic, no header), or cannot be read
-            or the output written.
+        LogError: the input is not an MCAP (empty, no magic, no header) or cannot be read.
+        InputError: the output exists, is not a regular file, or cannot be written.
     """
+    from harness import safeout
+
     in_path, out_path = pathlib.Path(in_path), pathlib.Path(out_path)
+    safeout.check_target(out_path, force=force)  # before reading a possibly large input
+    if out_path.exists() and out_path.resolve() == in_path.resolve():
+        raise InputError(f"{out_path}: recover would replace its own input; name a new file")
     buf = _read_bytes(in_path)
     if not buf:
         raise LogError(f"{in_path}: empty file, nothing to recover")
@@ -213,27 +307,10 @@ def recover(in_path, out_path) -> dict[str, int]:
     except (StopIteration, FormatError) as e:
         raise LogError(f"{in_path}: no MCAP header record at offset 8 "
                        f"({e if isinstance(e, FormatError) else 'file ends'}), nothing to recover") from None
-    tmp = out_path.with_name(out_path.name + ".recover.partial")
     try:
-        with open(tmp, "wb") as f:
-            kept = _salvage(buf, first[3], header, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, out_path)
-    except OSError as e:
-        _remove(tmp)
-        raise LogError(f"{out_path}: cannot write the recovered log: {e.strerror or e}") from None
+        return safeout.write_new(out_path, lambda f: _salvage(buf, first[3], header, f), force=force)
     except _SAFETY_NET as e:
-        _remove(tmp)
         raise LogError(f"{in_path}: recovery failed ({type(e).__name__}: {e})") from None
-    return kept
-
-
-def _remove(path: pathlib.Path) -> None:
-    try:
-        path.unlink()
-    except OSError:
-        pass
 
 
 # --- read_log ---------------------------------------------------------------------------------
@@ -526,7 +603,7 @@ def _check_ends(path: pathlib.Path, head: bytes, size: int, f=None) -> None:
         end = head[-8:]
     if size < _MIN_SIZE or end != MAGIC:
         raise LogError(f"{path}: truncated or unfinished MCAP ({size} bytes, no footer magic at the "
-                       f"end); recover() salvages its complete chunks")
+                       f"end); 'harness recover' salvages its complete chunks")
 
 
 def _footer(path: pathlib.Path, tail: bytes, size: int) -> tuple[int, int]:
@@ -611,7 +688,7 @@ def _short(v) -> str:
 
 # --- recover ----------------------------------------------------------------------------------
 
-def _salvage(buf: bytes, pos: int, header: Header, stream) -> dict[str, int]:
+def _salvage(buf: bytes, pos: int, header: Header, stream) -> Salvage:
     w = open_mcap_writer(stream, "zstd")
     w.start(header.profile, header.library)
     schemas: dict[int, Schema] = {}
@@ -619,6 +696,9 @@ def _salvage(buf: bytes, pos: int, header: Header, stream) -> dict[str, int]:
     channels: dict[int, Channel] = {}
     channel_ids: dict[int, int] = {}
     kept: dict[str, int] = {}
+    times: dict[str, list[int]] = {}
+    metadata: list[Metadata] = []
+    dropped: list[dict] = []
 
     def add_schema(s: Schema) -> None:
         if s.id not in schemas:
@@ -632,6 +712,7 @@ def _salvage(buf: bytes, pos: int, header: Header, stream) -> dict[str, int]:
         channel_ids[c.id] = w.register_channel(c.topic, c.message_encoding,
                                                schema_ids.get(c.schema_id, 0), c.metadata)
         kept.setdefault(c.topic, 0)
+        times.setdefault(c.topic, [])
 
     def add_messages(records: list) -> None:
         for r in records:
@@ -643,21 +724,38 @@ def _salvage(buf: bytes, pos: int, header: Header, stream) -> dict[str, int]:
                 cid, seq, lt, pt, data = r
                 if cid in channel_ids:
                     w.add_message(channel_ids[cid], lt, data, pt, seq)
-                    kept[channels[cid].topic] += 1
+                    topic = channels[cid].topic
+                    kept[topic] += 1
+                    times[topic].append(lt)
 
     end = len(buf)
+    stopped, ended = f"the file ends at offset {end} without a DataEnd record (truncated)", False
     while pos < end:
         if end - pos < 9:
+            stopped = f"the file ends inside a record header at offset {pos} (truncated)"
             break
         op, length = REC_HEADER.unpack_from(buf, pos)
         body = pos + 9
         stop = body + length
-        if length > end - body or op in _SUMMARY_OPCODES:
-            break  # cut off by the truncation, or the data section is over
+        if op in _SUMMARY_OPCODES:
+            stopped, ended = "the data section's end", op == Opcode.DATA_END
+            if not ended:
+                stopped = f"a {opname(op)} record at offset {pos} ends the data section without DataEnd"
+            break
+        if length > end - body:
+            stopped = f"the {opname(op)} record at offset {pos} runs past the end of the file (truncated)"
+            break
         try:
             if op == Opcode.CHUNK:
-                raw = chunk_data(parse(Chunk, buf, pos, body, stop), pos)
-                add_messages(_split_chunk(raw, pos))
+                chunk = None
+                try:
+                    chunk = parse(Chunk, buf, pos, body, stop)
+                    raw = chunk_data(chunk, pos)
+                    records = _split_chunk(raw, pos)
+                except FormatError:
+                    dropped.append(_dropped(pos, chunk))
+                else:
+                    add_messages(records)
             elif op == Opcode.SCHEMA:
                 add_schema(parse(Schema, buf, pos, body, stop))
             elif op == Opcode.CHANNEL:
@@ -665,18 +763,80 @@ def _salvage(buf: bytes, pos: int, header: Header, stream) -> dict[str, int]:
             elif op == Opcode.MESSAGE:
                 add_messages(_split_chunk(buf[pos:stop], pos))
             elif op == Opcode.METADATA:
-                md = parse(Metadata, buf, pos, body, stop)
-                w.add_metadata(md.name, md.metadata)
+                metadata.append(parse(Metadata, buf, pos, body, stop))
             elif op == Opcode.ATTACHMENT:
                 if attachment_crc_ok(buf, body, stop):
                     a = parse(Attachment, buf, pos, body, stop)
                     w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
         except FormatError:
-            if op != Opcode.CHUNK:
-                break  # a record without a CRC that does not parse: nothing after it is trusted
+            # a record without a CRC that does not parse: nothing after it is trusted
+            stopped = f"the {opname(op)} record at offset {pos} does not parse; nothing after it was read"
+            break
         pos = stop
+    run_md = next((md for md in metadata if md.name == "run"), None)
+    promised = _promised_counts(run_md)
+    gaps = {}
+    for topic, lts in times.items():
+        g = _gaps(lts) if topic != EVENTS_TOPIC else []
+        if g:
+            gaps[topic] = g
+    result = Salvage(kept=kept, gaps=gaps, dropped_chunks=dropped, promised=promised, stopped=stopped, ended=ended,
+                     run_record=run_md is not None)
+    record = result.to_json()
+    for md in metadata:
+        if md.name == SALVAGE_RECORD:  # a salvaged log salvaged again: what was lost then stays said
+            record["previous"] = _decoded(md)
+        elif md is run_md and not result.data_complete and (run := _decoded(md)) is not None:
+            if run.get("status") != SALVAGED_STATUS:
+                run["recorded_status"] = run.get("status")
+                run["status"] = SALVAGED_STATUS
+            w.add_metadata(md.name, encode_metadata(run))
+        else:
+            w.add_metadata(md.name, md.metadata)
+    w.add_metadata(SALVAGE_RECORD, encode_metadata(record))
     w.finish()
-    return kept
+    return result
+
+
+def _decoded(md: Metadata) -> dict | None:
+    try:
+        return decode_metadata(md.metadata)
+    except FormatError:
+        return None
+
+
+def _dropped(offset: int, chunk: Chunk | None) -> dict:
+    if chunk is None or chunk.message_end_time < chunk.message_start_time:
+        return {"offset": offset, "start": None, "end": None}
+    return {"offset": offset, "start": chunk.message_start_time / 1e9, "end": chunk.message_end_time / 1e9}
+
+
+def _promised_counts(run_md: Metadata | None) -> dict[str, int] | None:
+    """The run record's per-topic message counts, None without a (readable) run record."""
+    if run_md is None:
+        return None
+    try:
+        counts = decode_metadata(run_md.metadata).get("message_counts")
+    except FormatError:
+        return None
+    if not isinstance(counts, dict) or not all(isinstance(v, int) for v in counts.values()):
+        return None
+    return {str(k): v for k, v in counts.items()}
+
+
+def _gaps(lts: list[int]) -> list[tuple[float, float, int]]:
+    """Holes in a fixed-rate channel: (t before, t after, ~messages missing); see GAP_FACTOR."""
+    if len(lts) < 3:
+        return []
+    t = np.asarray(lts, dtype=np.int64)
+    d = np.diff(t)
+    nominal = float(np.median(d))
+    if nominal <= 0:
+        return []
+    out = []
+    for i in np.flatnonzero(d > GAP_FACTOR * nominal):
+        out.append((t[i] / 1e9, t[i + 1] / 1e9, int(round(d[i] / nominal)) - 1))
+    return out
 
 
 def _split_chunk(raw: bytes, off: int) -> list:

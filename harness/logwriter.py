@@ -45,6 +45,7 @@ from harness.logformat import (COMPRESSIONS, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FI
                                MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING, TOPIC_NAME,
                                ChannelFormat, channel_format, encode_event, encode_metadata, event_schema,
                                log_times, open_mcap_writer)
+from harness.safeout import fsync_dir
 
 _os_write = os.write  # tests replace this to simulate a full disk
 _DRAIN_BYTES = 8 << 20
@@ -393,7 +394,7 @@ class RunLogWriter:
                     self._sink.close()
                 raise
             os.replace(self.partial_path, self.path)
-            _fsync_dir(self.path.parent)
+            fsync_dir(self.path.parent)
         self._closed = True
         return self.path
 
@@ -504,12 +505,3 @@ def _append_messages(writer: mcap.writer.Writer, channel_id: int, lts: list[int]
         rw.write(b"".join(parts))
         maybe_finalize()
         i = j
-
-
-def _fsync_dir(path: pathlib.Path) -> None:
-    with contextlib.suppress(OSError):
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)

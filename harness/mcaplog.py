@@ -16,7 +16,7 @@ safety), :mod:`harness.logreader` (checked reading, the summary, salvage). Every
 these logs.
 """
 
-from harness.logreader import LogData, read_log, read_summary, recover
+from harness.logreader import LogData, Salvage, read_log, read_summary, recover
 from harness.logwriter import RunLogWriter
 
-__all__ = ["LogData", "RunLogWriter", "read_log", "read_summary", "recover"]
+__all__ = ["LogData", "RunLogWriter", "Salvage", "read_log", "read_summary", "recover"]

@@ -13,6 +13,8 @@ the report then says which build wrote the log.
 
 from __future__ import annotations
 
+import hashlib
+import math
 import tempfile
 from pathlib import Path
 
@@ -20,6 +22,7 @@ import numpy as np
 
 from harness import runlog
 from harness.errors import LogError
+from harness.logreader import SALVAGE_RECORD
 from harness.mcaplog import read_log, read_summary
 
 CROSS_VERSION_TOLERANCE = 1e-6
@@ -32,18 +35,46 @@ def summary(path) -> dict:
     s = read_summary(path)
     meta = s.get("metadata", {})
     run = meta.get("run")
+    run = run if isinstance(run, dict) else None
+    channels = {k: v["messages"] for k, v in s["channels"].items()}
+    salvage = meta.get(SALVAGE_RECORD)
+    problems = []
+    if isinstance(salvage, dict):
+        problems += _salvage_lines(salvage)
+    counts = run.get("message_counts") if run else None
+    if isinstance(counts, dict) and counts != channels and not isinstance(salvage, dict):
+        for topic in sorted(set(counts) | set(channels)):
+            if counts.get(topic) != channels.get(topic):
+                problems.append(f"{topic}: the run record says {counts.get(topic)} messages, "
+                                f"the log holds {channels.get(topic)}")
     return {
         "log": str(path),
         "scenario": meta.get("scenario", {}).get("name"),
         "backend": meta.get("scenario", {}).get("backend"),
-        "status": run["status"] if run else "unfinished (no run record)",
-        "message": run.get("message", "") if run else "",
+        "status": run.get("status", "unknown (the run record has no status)") if run else "unfinished (no run record)",
+        "message": str(run.get("message", "")) if run else "",
         "t_end": run.get("t_end") if run else s.get("end_time"),
-        "metrics": meta.get("metrics"),
+        "metrics": meta.get("metrics") if isinstance(meta.get("metrics"), dict) else None,
         "versions": meta.get("versions"),
-        "channels": {k: v["messages"] for k, v in s["channels"].items()},
-        "run_record_counts": run.get("message_counts") if run else None,
+        "channels": channels,
+        "run_record_counts": counts,
+        "salvaged": isinstance(salvage, dict),
+        "problems": problems,
     }
+
+
+def _salvage_lines(record: dict) -> list[str]:
+    """What a salvage record says is missing, one line each (the same lines ``recover`` printed)."""
+    from harness.logreader import Salvage
+
+    try:
+        gaps = {t: [tuple(g) for g in v] for t, v in record.get("gaps", {}).items()}
+        sv = Salvage(kept=dict(record["kept"]), gaps=gaps, dropped_chunks=list(record.get("dropped_chunks", [])),
+                     promised=record.get("promised"), stopped=str(record.get("stopped", "")),
+                     ended=bool(record.get("ended")), run_record=bool(record.get("run_record")))
+        return sv.describe()
+    except (KeyError, TypeError, ValueError, AttributeError):
+        return ["salvaged; its salvage record is unreadable"]
 
 
 def version_differences(recorded: dict, keys=VERSION_KEYS) -> dict:
@@ -52,8 +83,117 @@ def version_differences(recorded: dict, keys=VERSION_KEYS) -> dict:
     return {k: (recorded.get(k), now.get(k)) for k in keys if recorded.get(k) != now.get(k)}
 
 
+VOLATILE_RUN_KEYS = ("wall_time", "pid")
+"""Run-record entries that differ between two runs of the same scenario (not results)."""
+VOLATILE_METRICS = ("wall_time", "steps_per_second")
+"""Metrics that measure the machine, not the run."""
+LEGACY_RUN_KEYS = {"seed": "simulation.seed was removed from scenarios; it never had an effect (each "
+                             "disturbance component has its own seed)"}
+"""Run-record entries older harness builds wrote and this one does not: noted, not compared."""
+REQUIRED_RUN_KEYS = ("status", "message", "t_end", "steps", "message_counts", "final_state",
+                     "scenario_sha256", "mjcf_sha256")
+"""What every run record states and verification must confirm."""
+
+
+class _Comparison:
+    """Accumulates one verification: what was compared, how far apart, what is wrong."""
+
+    def __init__(self, tolerance: float):
+        self.tolerance = tolerance
+        self.problems: list[str] = []
+        self.identical = True
+        self.worst = 0.0
+        self.values = 0
+
+    def arrays(self, what: str, logged, new) -> dict:
+        logged, new = np.asarray(logged, dtype=float), np.asarray(new, dtype=float)
+        if logged.shape != new.shape:
+            self.identical = False
+            self.worst = math.inf
+            self.problems.append(f"{what}: shape {logged.shape} in the log, {new.shape} in the re-run")
+            return {"max_abs_diff": math.inf, "relative": math.inf, "identical": False,
+                    "note": f"shape {logged.shape} logged, {new.shape} now"}
+        self.values += logged.size
+        same = bool(np.array_equal(new, logged, equal_nan=True))
+        self.identical &= same
+        nan_l, nan_n = np.isnan(logged), np.isnan(new)
+        if np.any(nan_l != nan_n):
+            i = int(np.flatnonzero((nan_l != nan_n).ravel())[0])
+            side = "the log" if nan_l.ravel()[i] else "the re-run"
+            self.problems.append(f"{what}: NaN in {side} only (first at element {i})")
+            self.worst = math.inf
+            return {"max_abs_diff": math.inf, "relative": math.inf, "identical": False, "note": f"NaN in {side} only"}
+        inf_l, inf_n = np.isinf(logged), np.isinf(new)
+        if np.any((inf_l | inf_n) & (logged != new)):
+            self.problems.append(f"{what}: an infinity on one side only")
+            self.worst = math.inf
+            return {"max_abs_diff": math.inf, "relative": math.inf, "identical": False, "note": "infinity differs"}
+        finite = ~(nan_l | inf_l)
+        d = np.abs(new[finite] - logged[finite])
+        mad = float(d.max()) if d.size else 0.0
+        scale = max(float(np.abs(logged[finite]).max()) if d.size else 0.0, 1.0)
+        rel = mad / scale
+        self.worst = max(self.worst, rel)
+        if rel > self.tolerance:
+            self.problems.append(f"{what}: differs by {mad:.3g} ({rel:.3g} relative to its scale {scale:.3g}; "
+                                 f"tolerance {self.tolerance:g})")
+        return {"max_abs_diff": mad, "relative": rel, "identical": same}
+
+    def value(self, what: str, logged, new) -> None:
+        """Any JSON value: numbers as arrays, the rest (strings, None, structure) exactly."""
+        if isinstance(logged, dict) and isinstance(new, dict):
+            for k in sorted(set(logged) | set(new), key=str):
+                if k not in logged:
+                    self.problems.append(f"{what}.{k}: missing from the log (the re-run has {_short(new[k])})")
+                elif k not in new:
+                    self.problems.append(f"{what}.{k}: in the log ({_short(logged[k])}), not in the re-run")
+                else:
+                    self.value(f"{what}.{k}", logged[k], new[k])
+            return
+        if _numeric(logged) and _numeric(new):
+            self.arrays(what, _floats(logged), _floats(new))
+            return
+        if isinstance(logged, list) and isinstance(new, list) and len(logged) == len(new) and logged \
+                and any(isinstance(x, (dict, list)) for x in logged):
+            for i, (a, b) in enumerate(zip(logged, new)):
+                self.value(f"{what}[{i}]", a, b)
+            return
+        self.values += 1
+        if logged != new:
+            self.identical = False
+            self.problems.append(f"{what}: {_short(logged)} in the log, {_short(new)} in the re-run")
+
+
+def _numeric(v) -> bool:
+    """A number, or a (nested) list of numbers where None stands for a missing one (NaN)."""
+    if isinstance(v, bool):
+        return False
+    if isinstance(v, (int, float)):
+        return True
+    if isinstance(v, list) and v:
+        return all(x is None or _numeric(x) for x in v) and any(x is not None for x in v)
+    return False
+
+
+def _floats(v):
+    if isinstance(v, list):
+        return [_floats(x) for x in v]
+    return math.nan if v is None else v
+
+
+def _short(v) -> str:
+    s = repr(v)
+    return s if len(s) < 60 else s[:57] + "..."
+
+
 def verify(path) -> dict:
-    """Re-runs the logged scenario and compares every logged signal. See module docstring."""
+    """Re-runs the logged scenario and compares everything the log states. See module docstring.
+
+    Returns:
+        ``passed``; ``problems`` (one line each: what is missing, forged or different);
+        ``channels`` (topic -> field -> largest difference); ``compared`` (values compared);
+        ``versions_differ`` / ``harness_differs``; ``notes``.
+    """
     from harness import runner, scenario
 
     data = read_log(path)
@@ -62,44 +202,95 @@ def verify(path) -> dict:
         config, name, backend = rec["config"], rec["name"], rec["backend"]
         mjcf = data.attachments["model.xml"].decode()
         nominal = data.attachments["nominal.xml"].decode()
-    except (KeyError, AttributeError, UnicodeDecodeError) as exc:
+    except (KeyError, AttributeError, TypeError, UnicodeDecodeError) as exc:
         raise LogError(f"{path}: not a harness run log (missing {exc})") from None
-    diffs = version_differences(data.metadata.get("versions", {}))
-    builds = version_differences(data.metadata.get("versions", {}), HARNESS_KEYS)
-    sc = scenario.resolve(config, name)
+    if not isinstance(config, dict) or not isinstance(name, str) or not isinstance(backend, str):
+        raise LogError(f"{path}: not a harness run log (its scenario record is malformed)")
+    recorded_versions = data.metadata.get("versions")
+    recorded_versions = recorded_versions if isinstance(recorded_versions, dict) else {}
+    diffs = version_differences(recorded_versions)
+    builds = version_differences(recorded_versions, HARNESS_KEYS)
+    notes: list[str] = []
+    sc = scenario.resolve(config, name, from_log=True)
+    notes += list(getattr(sc, "notes", ()))
     with tempfile.TemporaryDirectory() as tmp:
-        result = runner.run(sc, backend, log_file=Path(tmp) / "verify.mcap", mjcf_xml=mjcf, nominal_xml=nominal)
-    fresh = runlog.channel_arrays(result.layout, result.records, backend)
+        fresh_path = Path(tmp) / "verify.mcap"
+        result = runner.run(sc, backend, log_file=fresh_path, mjcf_xml=mjcf, nominal_xml=nominal)
+        fresh = read_log(fresh_path)
+    cmp = _Comparison(0.0 if not diffs else CROSS_VERSION_TOLERANCE)
+    if "versions" not in data.metadata:
+        cmp.problems.append("the log has no versions record: what it was run with is unknown")
     channels = {}
-    identical = True
-    worst = 0.0
-    for topic, fields in data.channels.items():
-        if topic not in fresh:
-            raise LogError(f"{path}: channel {topic} has no counterpart in the re-run")
+    for topic in sorted(set(fresh.fields) | set(data.fields)):
+        if topic not in data.fields:
+            cmp.problems.append(f"channel {topic}: missing from the log (the re-run logs "
+                                f"{fresh.message_counts.get(topic, 0)} messages)")
+            continue
+        if topic not in fresh.fields:
+            cmp.problems.append(f"channel {topic}: in the log, not in the re-run")
+            continue
         out = {}
-        for f, logged in fields.items():
-            new = fresh[topic][f]
-            if new.shape != logged.shape:
-                out[f] = {"max_abs_diff": float("inf"), "note": f"shape {logged.shape} logged, {new.shape} now"}
-                identical = False
-                worst = float("inf")
-                continue
-            same = bool(np.array_equal(new, logged, equal_nan=True))
-            identical &= same
-            with np.errstate(invalid="ignore"):
-                d = np.abs(new - logged)
-            d = np.where(np.isnan(new) & np.isnan(logged), 0.0, d)
-            scale = max(float(np.nanmax(np.abs(logged))) if logged.size else 0.0, 1.0)
-            mad = float(np.nanmax(d)) if d.size else 0.0
-            if np.any(np.isnan(d)):
-                mad = float("inf")
-            out[f] = {"max_abs_diff": mad, "relative": mad / scale, "identical": same}
-            worst = max(worst, mad / scale)
+        logged, new = data.channels[topic], fresh.channels[topic]
+        for f in ["t", *sorted(set(fresh.fields[topic]) | set(data.fields[topic]))]:
+            if f not in logged:
+                cmp.problems.append(f"{topic}.{f}: missing from the log")
+            elif f not in new:
+                cmp.problems.append(f"{topic}.{f}: in the log, not in the re-run")
+            else:
+                out[f] = cmp.arrays(f"{topic}.{f}", logged[f], new[f])
         channels[topic] = out
-    same_versions = not diffs
-    tolerance = 0.0 if same_versions else CROSS_VERSION_TOLERANCE
-    passed = identical if same_versions else worst <= tolerance
+    cmp.value("events", [_event(e) for e in data.events], [_event(e) for e in fresh.events])
+    run_logged, run_new = data.metadata.get("run"), fresh.metadata["run"]
+    if not isinstance(run_logged, dict):
+        cmp.problems.append("no run record: the run did not finish or its end was lost (salvaged?); "
+                            "status, t_end, steps and events are unconfirmed")
+    else:
+        if run_logged.get("status") == "salvaged":
+            cmp.problems.append(f"the log was salvaged with data missing (recorded status "
+                                f"{run_logged.get('recorded_status')!r}); see its salvage record")
+        for k in REQUIRED_RUN_KEYS:
+            if k not in run_logged:
+                cmp.problems.append(f"run.{k}: missing from the run record")
+        if run_logged.get("message_counts") != data.message_counts:
+            cmp.problems.append(f"run.message_counts: the run record says {_short(run_logged.get('message_counts'))}, "
+                                f"the log holds {_short(data.message_counts)}")
+        for k in sorted(set(run_logged) | set(run_new)):
+            if k in VOLATILE_RUN_KEYS:
+                continue
+            if k not in run_new:
+                if k in LEGACY_RUN_KEYS:
+                    notes.append(f"run.{k} ignored: {LEGACY_RUN_KEYS[k]}")
+                elif k not in ("recorded_status",):
+                    cmp.problems.append(f"run.{k}: in the log's run record, not in the re-run's")
+                continue
+            if k not in run_logged:
+                if k not in REQUIRED_RUN_KEYS:
+                    notes.append(f"run.{k}: not in the log's run record (written by another harness build)")
+                continue
+            cmp.value(f"run.{k}", run_logged[k], run_new[k])
+    metrics_logged, metrics_new = data.metadata.get("metrics"), fresh.metadata["metrics"]
+    if not isinstance(metrics_logged, dict):
+        cmp.problems.append("no metrics record: the run's metrics are unconfirmed")
+    else:
+        strip = lambda m: {k: v for k, v in m.items() if k not in VOLATILE_METRICS}  # noqa: E731
+        cmp.value("metrics", strip(metrics_logged), strip(metrics_new))
+    for name_ in ("model.xml", "nominal.xml"):
+        if data.attachments.get(name_) != fresh.attachments.get(name_):
+            cmp.problems.append(f"attachment {name_}: differs from the MJCF the re-run compiled")
+    if isinstance(run_logged, dict):
+        if run_logged.get("mjcf_sha256") not in (None, hashlib.sha256(data.attachments["model.xml"]).hexdigest()):
+            cmp.problems.append("run.mjcf_sha256 does not match the model.xml attachment")
+        if run_logged.get("scenario_sha256") not in (None, runlog.scenario_sha256(config)):
+            cmp.problems.append("run.scenario_sha256 does not match the scenario record")
+    if cmp.values == 0 or not channels:
+        cmp.problems.append("nothing was compared: the log holds no data channel")
+    passed = not cmp.problems
     return {"log": str(path), "scenario": name, "backend": backend, "versions_differ": diffs, "harness_differs": builds,
-            "bit_identical": identical, "tolerance": tolerance, "worst_relative_diff": worst,
-            "passed": passed, "status_logged": data.metadata.get("run", {}).get("status"),
+            "bit_identical": cmp.identical and not cmp.problems, "tolerance": cmp.tolerance,
+            "worst_relative_diff": cmp.worst, "compared": cmp.values, "passed": passed, "problems": cmp.problems,
+            "notes": notes, "status_logged": run_logged.get("status") if isinstance(run_logged, dict) else None,
             "status_now": result.status, "channels": channels}
+
+
+def _event(e: dict) -> dict:
+    return {k: e.get(k) for k in ("t", "level", "name", "message")}

@@ -281,7 +281,7 @@ def test_flush_windows_put_data_on_disk(tmp_path):
         t = t_all[a:a + 100]
         for topic, f in CHANNELS.items():
             w.write(topic, t, **signal(topic, f, t))
-        kept.append(recover(w.partial_path, tmp_path / "rec.mcap").get("/state", 0))
+        kept.append(recover(w.partial_path, tmp_path / "rec.mcap", force=True).kept.get("/state", 0))
     # The first sample of each 0.5 s window flushed all earlier windows: 500 samples each.
     assert kept == [500 * (a // 500) for a in range(0, 2000, 100)]
     assert_prefix(read_log(tmp_path / "rec.mcap"))
@@ -331,11 +331,13 @@ def test_sigkill_mid_run_loses_at_most_one_flush_interval(tmp_path):
     assert partial.exists() and not path.exists()
     with pytest.raises(LogError, match="truncated or unfinished"):
         read_log(partial)
-    kept = recover(partial, path)
+    kept = recover(partial, path).kept
     data = read_log(path)
     lengths = assert_prefix(data)  # exactly the first samples, as the child wrote them
     assert kept == data.message_counts and kept["/events"] == 0
-    assert data.metadata == {"run": {"child": True}}
+    salvage = data.metadata.pop("salvage")
+    assert not salvage["ended"] and salvage["promised"] is None  # a run record without counts promises nothing
+    assert data.metadata == {"run": {"child": True, "status": "salvaged", "recorded_status": None}}
     for topic, n in lengths.items():
         last = (n - 1) * DT
         assert last >= reported - 0.5 - DT, (topic, last, reported)  # lost at most one flush window
@@ -344,9 +346,13 @@ def test_sigkill_mid_run_loses_at_most_one_flush_interval(tmp_path):
 def test_recover_keeps_a_finished_log_whole(tmp_path, small_log):
     path, _, original = small_log
     out = tmp_path / "again.mcap"
-    kept = recover(path, out)
+    kept = recover(path, out).kept
     assert kept == original.message_counts
-    assert same_data(read_log(out), original)
+    data = read_log(out)
+    assert data.metadata.pop("salvage")["ended"]
+    data.metadata["run"].pop("recorded_status")  # the small log's run record promises no counts
+    assert data.metadata["run"].pop("status") == "salvaged"
+    assert same_data(data, original)
 
 
 def test_recover_every_truncation_keeps_a_prefix(tmp_path, small_log):
@@ -360,7 +366,7 @@ def test_recover_every_truncation_keeps_a_prefix(tmp_path, small_log):
     for cut in cuts:
         bad.write_bytes(raw[:cut])
         try:
-            kept = recover(bad, out)
+            kept = recover(bad, out, force=True).kept
         except LogError:
             assert cut < header_end, cut  # only a file without its whole header has nothing to keep
             continue
@@ -368,7 +374,7 @@ def test_recover_every_truncation_keeps_a_prefix(tmp_path, small_log):
         assert kept == data.message_counts
         lengths = assert_prefix(data, n_max=300, require_all=False)
         recovered_any |= len(lengths) == len(CHANNELS) and min(lengths.values()) > 0
-        assert set(data.metadata) <= {"run"} and set(data.attachments) <= {"model.xml"}
+        assert set(data.metadata) <= {"run", "salvage"} and set(data.attachments) <= {"model.xml"}
     assert recovered_any
 
 
@@ -609,7 +615,7 @@ def check_full_then_salvage(w, err, out):
     with pytest.raises(LogError, match="No space left"):
         w.close()
     assert w.partial_path.exists() and not w.path.exists()
-    kept = recover(w.partial_path, out)
+    kept = recover(w.partial_path, out).kept
     lengths = assert_prefix(read_log(out))
     assert min(lengths.values()) > 0 and kept["/state"] == lengths["/state"]
 

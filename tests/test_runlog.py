@@ -164,7 +164,7 @@ def test_sigkill_then_recover_keeps_a_prefix_of_the_run(tmp_path):
     partial = Path(str(path) + ".partial")
     assert partial.exists() and not path.exists()
     out = tmp_path / "salvaged.mcap"
-    kept = recover(partial, out)
+    kept = recover(partial, out).kept
     data = read_log(out)
     t = data.channels["/state"]["t"]
     assert kept["/state"] == len(t) > 0

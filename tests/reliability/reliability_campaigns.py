@@ -666,7 +666,7 @@ def row_sigkill(workdir: Path, trials: int = 50, seed: int = 0) -> dict:
         if ok:
             salvaged = out / "salvaged.mcap"
             try:
-                kept = recover(partials[0], salvaged)
+                kept = recover(partials[0], salvaged).kept
                 data = read_log(salvaged)
             except Exception as e:  # noqa: BLE001
                 rec["error"] = f"{type(e).__name__}: {e}"
@@ -804,7 +804,7 @@ def row_disk_full(workdir: Path) -> dict:
                   and err.startswith("harness: error:") and len(partials) == 1 and not details["finished"])
             if partials:
                 salvaged = workdir / "salvaged.mcap"
-                kept = recover(partials[0], salvaged)
+                kept = recover(partials[0], salvaged).kept
                 data = read_log(salvaged)
                 ref = _reference_log(workdir, name, duration, sets)
                 prefix, lengths = _is_prefix(data, ref)

@@ -113,7 +113,8 @@ def test_run_record_never_reaches_disk_ahead_of_the_data_it_counts(tmp_path):
     killed = tmp_path / "killed.mcap.partial"
     shutil.copy(w.partial_path, killed)  # the file as a SIGKILL here would leave it
     w.close()
-    kept = recover(killed, tmp_path / "salvaged.mcap")
+    kept = recover(killed, tmp_path / "salvaged.mcap").kept
     data = read_log(tmp_path / "salvaged.mcap")
-    assert data.metadata["run"] == {"status": "completed", "events": 2}
+    # a run record that states no message counts cannot vouch for the data: status salvaged
+    assert data.metadata["run"] == {"status": "salvaged", "recorded_status": "completed", "events": 2}
     assert kept == {"/events": 2, "/state": 100} and [e["message"] for e in data.events] == ["start", "end"]

@@ -1,0 +1,146 @@
+"""Writing an output file without ever replacing what the harness did not write.
+
+Every command that writes a file a user named (``harness recover IN OUT`` and whatever adopts
+:func:`write_new`) goes through here. The rules:
+
+- An existing output is never replaced, unless ``force`` is given, and then only when it is a
+  regular file: never a directory, a device, a FIFO, a socket or a symlink (as root, a
+  rename onto ``/dev/null`` would replace the device node).
+- The content is written to a new temporary file beside the output, created exclusively
+  (``O_EXCL``, a random name), so no other file is opened for writing, truncated or, on
+  failure, deleted: the clean-up removes only the temporary file this call created. A fixed
+  temporary name (``OUT.partial``) could be the command's own input.
+- Without ``force`` the temporary file is published with ``link`` (which fails if the output
+  appeared meanwhile) instead of ``rename`` (which would replace it).
+
+Errors are one-line :class:`~harness.errors.InputError` (exit 2): the output is unusable.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import os
+import pathlib
+import stat
+import tempfile
+from collections.abc import Callable
+from typing import BinaryIO, TypeVar
+
+from harness.errors import InputError
+
+T = TypeVar("T")
+
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+          (stat.S_ISLNK, "a symbolic link"))
+
+
+def _kind(mode: int) -> str:
+    for test, name in _KINDS:
+        if test(mode):
+            return name
+    return "not a regular file"
+
+
+def check_target(path: pathlib.Path, *, force: bool = False) -> None:
+    """Raises ``InputError`` unless ``path`` may be written (see the module docstring).
+
+    Args:
+        path: the output a user named.
+        force: allow replacing an existing regular file.
+    """
+    path = pathlib.Path(path)
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        parent = path.parent
+        if not parent.is_dir():
+            raise InputError(f"{path}: cannot write here: {parent} is not a directory") from None
+        return
+    except OSError as e:
+        raise InputError(f"{path}: cannot write here: {e.strerror or e}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{path} exists and is {_kind(st.st_mode)}; not replaced (name a new file)")
+    if not force:
+        raise InputError(f"{path} exists; not replaced (name a new file, or --force to replace it)")
+
+
+def write_new(path: pathlib.Path, write: Callable[[BinaryIO], T], *, force: bool = False) -> T:
+    """Writes ``path`` through ``write(stream)`` and publishes it only when complete.
+
+    Args:
+        path: the output.
+        write: fills a binary stream; its return value is returned. An exception from it
+            leaves ``path`` untouched (and no temporary file) and propagates.
+        force: replace an existing regular file.
+
+    Returns:
+        What ``write`` returned.
+
+    Raises:
+        InputError: the output exists (without ``force``) or is not a regular file, its
+            folder is missing, or the file cannot be written (disk full, read-only, ...).
+    """
+    path = pathlib.Path(path)
+    check_target(path, force=force)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name[:200]}.", suffix=".tmp", dir=path.parent)
+    except OSError as e:
+        raise InputError(f"{path}: cannot write here: {e.strerror or e}") from None
+    tmp = pathlib.Path(tmp_name)
+    published = False
+    try:
+        with os.fdopen(fd, "wb") as f:
+            out = write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp's 0600 would hide a log from its readers
+        _publish(tmp, path, force)
+        published = True
+    except OSError as e:
+        raise InputError(f"{path}: cannot write: {e.strerror or e}") from None
+    finally:
+        if not published:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+    fsync_dir(path.parent)
+    return out
+
+
+def _publish(tmp: pathlib.Path, path: pathlib.Path, force: bool) -> None:
+    if force:
+        check_target(path, force=True)  # what is there now, not what was there at the start
+        os.replace(tmp, path)
+        return
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise InputError(f"{path} appeared while it was being written; not replaced") from None
+    except OSError as e:
+        if e.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EXDEV, errno.EMLINK):
+            raise
+        # no hard links on this file system: a check and a rename (a window the link closes)
+        check_target(path)
+        os.rename(tmp, path)
+    else:
+        tmp.unlink()
+
+
+def _read_umask() -> int:
+    mask = os.umask(0)  # the only way to read it; done once, at import, before any thread writes
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()
+
+
+def fsync_dir(path: pathlib.Path) -> None:
+    """Makes a rename or link in ``path`` durable (best effort: not every file system allows it)."""
+    with contextlib.suppress(OSError):
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)

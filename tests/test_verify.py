@@ -1,0 +1,81 @@
+"""replay --verify compares everything a log states, and fails when it can compare little or nothing.
+
+Every tampered log here is a valid MCAP (fresh CRCs, consistent summary, ``tests/tamper.py``):
+only the comparison with the re-run can catch it.
+"""
+
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import tamper
+from conftest import run_cli
+from harness import replay, runner, scenario
+from harness.mcaplog import read_log, recover
+
+OTHER_VERSIONS = {"mujoco": "3.2.0", "numpy": "1.26.4"}
+
+
+@pytest.fixture(scope="module")
+def log(tmp_path_factory):
+    out = tmp_path_factory.mktemp("verify")
+    sc = scenario.load("arm-nfctsm-disturbed", duration=0.3)
+    return Path(runner.run(sc, "engine", out_dir=out).log)
+
+
+def test_an_untouched_copy_passes(log, tmp_path):
+    """The positive control: a log rewritten without change verifies (so failures below are the change's)."""
+    same = tamper.write(tamper.copy_of(read_log(log)), tmp_path / "same.mcap")
+    v = replay.verify(same)
+    assert v["passed"] and v["bit_identical"] and not v["problems"], v["problems"]
+    assert v["compared"] > 1000
+    other = tmp_path / "versions.mcap"
+    tamper.tampered(log, other, lambda d, rng: "", None, versions=OTHER_VERSIONS)
+    v = replay.verify(other)
+    assert v["passed"] and v["versions_differ"] and v["tolerance"] > 0, v["problems"]
+
+
+@pytest.mark.parametrize("tampering", tamper.TAMPERINGS, ids=lambda f: f.__name__)
+def test_every_tampering_fails(log, tmp_path, tampering):
+    rng = np.random.default_rng(zlib.crc32(tampering.__name__.encode()))
+    bad = tmp_path / "bad.mcap"
+    what = tamper.tampered(log, bad, tampering, rng)
+    read_log(bad)  # a valid file: only the comparison can catch it
+    v = replay.verify(bad)
+    assert not v["passed"] and v["problems"], what
+
+
+@pytest.mark.parametrize("tampering", [tamper.nan_channel, tamper.drop_channel, tamper.forge_metric,
+                                       tamper.drop_record, tamper.keep_only_state_q],
+                         ids=lambda f: f.__name__)
+def test_tampering_fails_with_other_versions_too(log, tmp_path, tampering):
+    """With other recorded versions a tolerance applies; NaN on one side, a missing channel or a
+    forged metric is still a failure (an all-NaN channel once made the scale NaN and passed)."""
+    bad = tmp_path / "bad.mcap"
+    what = tamper.tampered(log, bad, tampering, np.random.default_rng(3), versions=OTHER_VERSIONS)
+    v = replay.verify(bad)
+    assert v["versions_differ"] and not v["passed"], what
+
+
+def test_cli_names_what_is_wrong(log, tmp_path):
+    bad = tmp_path / "no_channels.mcap"
+    d = tamper.copy_of(read_log(log))
+    d.channels, d.fields = {}, {}
+    tamper.write(d, bad)
+    proc = run_cli("replay", str(bad), "--verify")
+    assert proc.returncode == 1, proc.stdout + proc.stderr
+    assert "verify: FAIL" in proc.stdout and "channel /state: missing from the log" in proc.stdout
+    assert "nothing was compared" in proc.stdout
+
+
+def test_a_salvaged_log_never_passes(log, tmp_path):
+    """A truncated log recovered without its run record: its rows are genuine but its end unknown."""
+    cut = tmp_path / "cut.mcap"
+    blob = log.read_bytes()
+    cut.write_bytes(blob[: len(blob) * 2 // 3])
+    salvaged = tmp_path / "salvaged.mcap"
+    recover(cut, salvaged)
+    v = replay.verify(salvaged)
+    assert not v["passed"] and any("no run record" in p for p in v["problems"])
