@@ -20,6 +20,7 @@ walks the records linearly like ``mcap``'s ``StreamReader`` and rewrites what su
 from __future__ import annotations
 
 import collections
+import contextlib
 import dataclasses
 import os
 import pathlib
@@ -292,8 +293,9 @@ def recover(in_path, out_path, *, force: bool = False) -> Salvage:
 
     in_path, out_path = pathlib.Path(in_path), pathlib.Path(out_path)
     safeout.check_target(out_path, force=force)  # before reading a possibly large input
-    if out_path.exists() and out_path.resolve() == in_path.resolve():
-        raise InputError(f"{out_path}: recover would replace its own input; name a new file")
+    with contextlib.suppress(OSError):
+        if os.path.samefile(out_path, in_path):  # the same name, a symlink or a hard link to it
+            raise InputError(f"{out_path}: recover would replace its own input; name a new file")
     buf = _read_bytes(in_path)
     if not buf:
         raise LogError(f"{in_path}: empty file, nothing to recover")

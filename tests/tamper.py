@@ -77,13 +77,25 @@ def drop_rows(d: LogData, rng) -> str:
     return f"rows {a}:{b} of {topic} removed"
 
 
-def change_value(d: LogData, rng) -> str:
+def _pick_value(d: LogData, rng):
     topic = str(rng.choice(sorted(d.channels)))
     field = str(rng.choice(sorted(d.fields[topic])))
     a = d.channels[topic][field]
-    i, j = int(rng.integers(0, a.shape[0])), int(rng.integers(0, a.shape[1]))
+    return topic, field, a, int(rng.integers(0, a.shape[0])), int(rng.integers(0, a.shape[1]))
+
+
+def nudge_value(d: LogData, rng) -> str:
+    """One ulp: caught only where bit identity is required (same versions)."""
+    topic, field, a, i, j = _pick_value(d, rng)
     a[i, j] = np.nextafter(a[i, j], np.inf) if np.isfinite(a[i, j]) else 0.0
     return f"{topic}.{field}[{i}, {j}] moved by one ulp"
+
+
+def change_value(d: LogData, rng) -> str:
+    """1e-3 of the value plus 1e-3: past the cross-version tolerance too."""
+    topic, field, a, i, j = _pick_value(d, rng)
+    a[i, j] = a[i, j] * (1 + 1e-3) + 1e-3 if np.isfinite(a[i, j]) else 0.0
+    return f"{topic}.{field}[{i}, {j}] changed by 1e-3"
 
 
 def nan_channel(d: LogData, rng) -> str:
@@ -143,8 +155,11 @@ def forge_consistent_counts(d: LogData, rng) -> str:
     return what + ", run record's counts edited to match"
 
 
-TAMPERINGS = (drop_channel, keep_only_state_q, drop_field, drop_rows, change_value, nan_channel, forge_metric,
-              drop_metric, forge_run_record, drop_run_key, drop_record, drop_events, forge_consistent_counts)
+TAMPERINGS = (drop_channel, keep_only_state_q, drop_field, drop_rows, nudge_value, change_value, nan_channel,
+              forge_metric, drop_metric, forge_run_record, drop_run_key, drop_record, drop_events,
+              forge_consistent_counts)
+SAME_VERSIONS_ONLY = (nudge_value,)
+"""Tamperings below the cross-version tolerance: a FAIL is required only with the same versions."""
 
 
 def tampered(src: Path, dst: Path, tampering, rng, *, versions: dict | None = None) -> str:

@@ -187,3 +187,13 @@ def test_salvaging_a_salvage_keeps_what_was_lost(tmp_path):
     md = read_log(second).metadata
     assert md["run"]["status"] == "salvaged" and md["run"]["recorded_status"] == "completed"
     assert md["salvage"]["previous"]["dropped_chunks"] and sv.gaps  # the gap is still visible
+
+
+def test_a_hard_link_to_the_input_is_its_input_even_with_force(tmp_path):
+    """Found by the recover-outputs campaign: a hard link passed the same-path check."""
+    src = write_log(tmp_path / "in.mcap")
+    os.link(src, tmp_path / "link.mcap")
+    ino = os.stat(tmp_path / "link.mcap").st_ino
+    with pytest.raises(InputError, match="its own input"):
+        recover(src, tmp_path / "link.mcap", force=True)
+    assert os.stat(tmp_path / "link.mcap").st_ino == ino

@@ -47,8 +47,7 @@ def test_every_tampering_fails(log, tmp_path, tampering):
     assert not v["passed"] and v["problems"], what
 
 
-@pytest.mark.parametrize("tampering", [tamper.nan_channel, tamper.drop_channel, tamper.forge_metric,
-                                       tamper.drop_record, tamper.keep_only_state_q],
+@pytest.mark.parametrize("tampering", [t for t in tamper.TAMPERINGS if t not in tamper.SAME_VERSIONS_ONLY],
                          ids=lambda f: f.__name__)
 def test_tampering_fails_with_other_versions_too(log, tmp_path, tampering):
     """With other recorded versions a tolerance applies; NaN on one side, a missing channel or a

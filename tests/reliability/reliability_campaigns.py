@@ -27,6 +27,10 @@ prints one figure per row (and writes ``results.json`` under ``--out``). Rows:
   memory          a 1e6-step engine run: RSS growth (logging off / on)
   many-runs       1000 runs in one process: open files and RSS growth
   big-log         a 1 GB log: harness replay prints its summary in under a second
+  recover-outputs, salvage-holes, verify-tamper
+                  data loss and verification (rows_data_loss.py): recover never replaces or
+                  deletes what it did not write; a salvage reports every hole; a tampered log
+                  never verifies
 
 Figures come from the machine this runs on (the noisy 2-core development VM for the numbers
 in docs/reliability.md).
@@ -58,6 +62,7 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 import numpy as np  # noqa: E402
 
 import reliability_lib as rl  # noqa: E402
+import rows_data_loss as data_loss  # noqa: E402
 
 ROOT = rl.ROOT
 
@@ -1177,6 +1182,9 @@ ROWS = {
     "memory": lambda w, q: row_memory(w, 200_000 if q else 1_000_000),
     "many-runs": lambda w, q: row_many_runs(w, 100 if q else 1000),
     "big-log": lambda w, q: row_big_log(w, 50 if q else 1024),
+    "recover-outputs": lambda w, q: data_loss.row_recover_outputs(w, 100 if q else 1000),
+    "salvage-holes": lambda w, q: data_loss.row_salvage_holes(w, 50 if q else 500),
+    "verify-tamper": lambda w, q: data_loss.row_verify_tamper(w, 2 if q else 10),
 }
 
 
