@@ -82,7 +82,7 @@ def group_key(sc: Scenario) -> tuple:
     structural, _ = split_variant(sc)
     block, log_every, _ = runner.engine_block(sc)
     return (sc.model, _canon(sc.variant), _canon(structural), float(sc.timestep), sc.integrator,
-            sc.law.NAME, sc.steps_per_control, int(round(sc.duration / sc.timestep)), log_every)
+            sc.law.NAME, sc.steps_per_control, sc.physics_steps, log_every)
 
 
 def mass_scale_of(sc: Scenario) -> np.ndarray:
@@ -484,7 +484,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
 def _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_records, intr, errors):
     """Steps the batch block by block; returns each simulation's row blocks and interrupt flags."""
     h, K = sc0.timestep, sc0.steps_per_control
-    n_total = int(round(sc0.duration / h))
+    n_total = sc0.physics_steps  # the last whole step not past the duration, as runner._run_engine
     block, log_every, rows_per_block = runner.engine_block(sc0)
     cols = runner.engine_columns(layout)
     running = run[0]

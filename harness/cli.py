@@ -76,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--show-config", action="store_true", help="print the resolved scenario and exit")
     r.add_argument("--find-max-period", action="store_true",
                    help="bisect the engine's largest stable control period (timestep = period)")
-    r.add_argument("--period-bounds", type=float, nargs=2, default=(1e-7, 1e-2), metavar=("LOW", "HIGH"),
+    r.add_argument("--period-bounds", type=float, nargs=2, default=None, metavar=("LOW", "HIGH"),
                    help="bounds for --find-max-period [s] (default: 1e-7 1e-2)")
     r.set_defaults(func=cmd_run)
 
@@ -305,6 +305,8 @@ def cmd_run(args) -> int:
 
     if args.backend not in runner.BACKENDS:
         raise InputError(f"unknown backend {args.backend!r} (known: {', '.join(runner.BACKENDS)})")
+    if args.period_bounds is not None and not args.find_max_period:
+        raise InputError("--period-bounds is only used with --find-max-period")
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise InputError(f"--duration must be a positive number, got {args.duration!r}")
     sc = scenario.load(args.scenario, args.overrides, args.duration)
@@ -314,7 +316,7 @@ def cmd_run(args) -> int:
     if args.find_max_period:
         from harness import periods
 
-        res = periods.find_max_period(sc, *args.period_bounds)
+        res = periods.find_max_period(sc, *(args.period_bounds or periods.DEFAULT_BOUNDS))
         if args.json:
             print(json.dumps(res, indent=2, default=_json_default))
         elif res["max_stable_period"] is None:
@@ -344,6 +346,7 @@ def _format_run(r) -> str:
     m = r.metrics
     c = m["constraint"]
     lines = [f"{r.scenario} on {r.backend}: {r.status} at t = {r.t_end:.6g} s" + (f" ({r.message})" if r.message else ""),
+             *(f"  note: {n}" for n in r.notes),
              f"  max |e|            {', '.join(f'{x:.3e}' for x in m['max_abs_error'])}",
              f"  final |e| (10 %)   {', '.join(f'{x:.3e}' for x in m['final_abs_error'])}",
              f"  band violations    {c['violations']} (time {', '.join(f'{x:.3g}' for x in c['violation_time'])} s, "

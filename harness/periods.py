@@ -5,6 +5,11 @@ with engine timestep = control period = h (the scenario's integrator), controlle
 advanced by forward Euler over each period, and no divergence or boundary event. Because the
 paper's loop stiffens as ξ(t) grows, the limit depends on the horizon; it is measured, not
 assumed. Bisection stops when high/low ≤ 1.1 (the period is known to within 10 %).
+
+A probe runs the engine's whole-step horizon (``Scenario.physics_steps`` at timestep h); one
+with less than one period in the horizon would run no step at all, so it is an InputError
+before any probe (the upper bound is the longest), and a probe that ran no step never counts
+as stable.
 """
 
 from __future__ import annotations
@@ -14,21 +19,34 @@ import math
 
 from harness import runner
 from harness.errors import InputError
-from harness.scenario import Scenario
+from harness.scenario import Scenario, whole_steps
 
 RESOLUTION = 1.1
+DEFAULT_BOUNDS = (1e-7, 1e-2)
+"""(low, high) [s] of ``harness run --find-max-period`` without ``--period-bounds``."""
 
 
 def stable(sc: Scenario, h: float) -> tuple[bool, str]:
+    _check_horizon(sc, h)
     probe = dataclasses.replace(sc, timestep=h, control_period=h, log_enabled=False)
     result = runner.run(probe, "engine")
-    return result.status == "completed", f"{result.status} at t = {result.t_end:.4g} s"
+    ok = result.status == "completed" and result.steps >= probe.steps_per_control
+    return ok, f"{result.status} at t = {result.t_end:.4g} s"
+
+
+def _check_horizon(sc: Scenario, h: float) -> None:
+    """InputError unless the horizon holds at least one control period h (= the probe's timestep)."""
+    if whole_steps(sc.duration, h) < 1:
+        raise InputError(f"--find-max-period: the horizon {sc.duration:g} s is shorter than the control period "
+                         f"{h:g} s (a probe there would run no step); lengthen --duration or lower the upper "
+                         f"--period-bounds")
 
 
 def find_max_period(sc: Scenario, low: float, high: float) -> dict:
     """Bisects in log-space between ``low`` (must be stable) and ``high`` (must be unstable)."""
     if not (0 < low < high) or not math.isfinite(high):
         raise InputError(f"period bounds must satisfy 0 < low < high, got {low!r}, {high!r}")
+    _check_horizon(sc, high)  # the longest period any probe uses
     probes = []
     ok_high, why = stable(sc, high)
     probes.append({"period": high, "stable": ok_high, "outcome": why})

@@ -8,8 +8,9 @@
   engine's qacc at each logged state) and ``/events`` (start, constraint violation, boundary,
   divergence, end) in Foxglove's Log shape;
 - metadata ``scenario`` (the fully resolved scenario), ``versions`` (written at the start, so
-  a killed run's log still says what it was) and, at the end, ``run`` (seed, status, steps,
-  wall time, message counts, sha256 of the scenario record and of the MJCF) and ``metrics``;
+  a killed run's log still says what it was) and, at the end, ``run`` (duration, notes, status,
+  t_end, steps, wall time, message counts, sha256 of the scenario record and of the MJCF) and
+  ``metrics``;
 - attachments ``model.xml`` (the exact MJCF the engine compiled, variants and mismatch
   applied) and ``nominal.xml`` (the controller's nominal model).
 """
@@ -187,7 +188,7 @@ class RunLog:
         counts = dict(self.counts)
         counts["/events"] = len(result.events)
         self.writer.metadata("run", {
-            "scenario": result.scenario, "backend": result.backend, "seed": self.config["simulation"]["seed"],
+            "scenario": result.scenario, "backend": result.backend, "duration": result.duration, "notes": result.notes,
             "status": result.status, "message": result.message, "t_end": result.t_end, "steps": result.steps,
             "wall_time": result.wall_time, "message_counts": counts,
             "scenario_sha256": scenario_sha256(self.config),

@@ -13,6 +13,12 @@ The plant the backend simulates is the scenario's model with ``[model]`` variant
 only). A run stops early, keeping everything up to that point, with status ``diverged``
 (non-finite state or input, a MuJoCo warning, time not advancing, |u| past the guard) or
 ``boundary`` (the law's gain denominator reached zero), or ``interrupted`` (SIGINT/SIGTERM).
+
+The ODE backends integrate to ``simulation.duration``. The engine's horizon is the last whole
+timestep not past it (``Scenario.physics_steps``): the controller still runs every K steps
+from t = 0, so when the duration is not a whole number of control periods the last held
+period is cut short. When the duration is not a whole number of timesteps the result (and
+the run record) carries a note saying where the engine stops instead.
 """
 
 from __future__ import annotations
@@ -36,7 +42,7 @@ from harness import ode_backend as ob
 from harness.layout import Layout
 from harness.plant import Plant, load_plant, set_integrator
 from harness.errors import InputError
-from harness.scenario import Scenario
+from harness.scenario import Scenario, is_whole_steps
 
 BACKENDS = ("engine", "engine-ode", "analytic")
 BLOCK_SECONDS = 0.05  # sim time per compiled block (progress, interrupts and log flushes between)
@@ -60,6 +66,11 @@ class RunResult:
     """(n, layout.width) rows at the log rate (see harness.layout)."""
     events: list
     log: str | None = None
+    duration: float | None = None
+    """The scenario's ``simulation.duration`` [s] (t_end of a completed ODE run; see ``notes``)."""
+    notes: list = dataclasses.field(default_factory=list)
+    """Lines on where the run is not what the scenario says: the engine's horizon short of a
+    duration that is not a whole number of timesteps."""
 
     def column(self, name: str) -> np.ndarray:
         return self.records[:, self.layout.columns()[name]]
@@ -67,7 +78,8 @@ class RunResult:
     def to_json(self) -> dict:
         return {"scenario": self.scenario, "backend": self.backend, "status": self.status,
                 "message": self.message, "t_end": self.t_end, "steps": self.steps, "log": self.log,
-                "metrics": self.metrics, "final_state": self.final_state}
+                "duration": self.duration, "notes": self.notes, "metrics": self.metrics,
+                "final_state": self.final_state}
 
 
 class Interrupt:
@@ -194,7 +206,20 @@ def assemble(sc: Scenario, backend: str, layout: Layout, out: tuple, wall: float
                        "name": {"boundary": "funnel_boundary" if sc.law.NAME != "nfctsm" else "constraint_boundary",
                                 "diverged": "divergence", "interrupted": "interrupted"}[status], "message": message})
     events.append({"t": t_end, "level": "INFO", "name": "end", "message": f"status {status}"})
-    return RunResult(sc.name, backend, status, message, t_end, steps, wall, metrics, final, layout, rows, events)
+    note = horizon_note(sc) if backend == "engine" else ""
+    notes = [note] if note else []
+    return RunResult(sc.name, backend, status, message, t_end, steps, wall, metrics, final, layout, rows, events,
+                     duration=sc.duration, notes=notes)
+
+
+def horizon_note(sc: Scenario) -> str:
+    """Where the engine stops when the duration is not a whole number of timesteps ("" when it is)."""
+    if is_whole_steps(sc.duration, sc.timestep):
+        return ""
+    n = sc.physics_steps
+    return (f"simulation.duration {sc.duration:.12g} s is not a whole number of {sc.timestep:.12g} s timesteps: "
+            f"the engine stops at the last whole step not past it, t = {n * sc.timestep:.12g} s "
+            f"({n} step{'' if n == 1 else 's'})")
 
 
 def _initial_error(sc: Scenario, plant: Plant) -> list:
@@ -245,7 +270,7 @@ def engine_block(sc: Scenario) -> tuple[int, int, int]:
     h, K = sc.timestep, sc.steps_per_control
     # Capped at the run's control ticks (+1: a longer log period still logs t = 0 only), so a
     # tiny log rate cannot overflow the compiled loop's int64 counter.
-    ticks = int(round(sc.duration / h)) // K + 1
+    ticks = sc.physics_steps // K + 1
     log_every = max(1, int(round(min((1.0 / sc.log_rate_hz) / sc.control_period, ticks))))
     block = max(K, int(round(BLOCK_SECONDS / h)) // K * K)
     return block, log_every, block // (K * log_every) + 2
@@ -276,7 +301,7 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     ny, nu = sc.ny, model.nu
     h = sc.timestep
     K = sc.steps_per_control
-    n_total = int(round(sc.duration / h))
+    n_total = sc.physics_steps  # the last whole step not past the duration
     block, log_every, rows_per_block = engine_block(sc)
     cols = layout.columns()
     col_starts = engine_columns(layout)
@@ -291,6 +316,8 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
                   sc.law_params.as_array(ny), sc.reference, sc.noise, sc.u_max, sc.forces.bias,
                   sc.forces.steps, sc.forces.tones, sc.u_guard, h, K)
     blocks, step, status, message = [], 0, "completed", ""
+    # The final-error window is the last tenth of the scenario's duration, as on the ODE
+    # backends (which end at the duration itself), not of the engine's whole-step horizon.
     t_final = 0.9 * sc.duration
     true_out = _true_output_differs(sc, nominal, true)
     while step < n_total:
@@ -307,7 +334,7 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
             status, message = engine_stop(sc, code, step * h, data.warning.number)
             break
         if progress:
-            progress(step * h / sc.duration)
+            progress(step / n_total)
         if intr.flag:
             status, message = "interrupted", f"{intr.flag} at t = {step * h:.6g} s"
             break

@@ -5,7 +5,7 @@ parameters (the paper's symbols), disturbances and model mismatch, the simulatio
 and logging. Every default lives here or in the dataclass it configures (law parameters in
 ``controllers/<law>.py``, model defaults in ``models/<name>.py``); ``resolve`` fills them in
 and ``harness run --show-config`` prints the result. Unknown keys are errors that name the
-key and suggest the nearest valid one. Registered scenarios are the files in
+key and suggest the nearest valid one (or, for a key the schema removed, say why). Registered scenarios are the files in
 ``harness/scenarios/`` (``harness list``).
 """
 
@@ -37,7 +37,6 @@ SIMULATION_DEFAULTS = {
     "rtol": 1e-6,
     "atol": 1e-8,
     "u_guard": 1e9,          # divergence guard |u|; far above the paper law's ~1e5–1e6 start spike
-    "seed": 0,
 }
 LOGGING_DEFAULTS = {"rate_hz": 1000.0, "enabled": True}
 DISTURBANCE_KEYS = {"kind": "none", "amplitude": 0.0, "omega": 1.0, "phase": 0.0, "bias": 0.0,
@@ -49,9 +48,46 @@ TOP_TABLES = ("meta", "model", "initial", "reference", "controller", "disturbanc
 MAX_STEPS = 1e12
 """Most physics steps in one run: the compiled loops count steps in int64, and 1e12 steps is
 weeks of wall time at ~3 us per step; a larger count is a typo, not an experiment."""
+STEP_RTOL = 1e-12
+"""A duration / timestep ratio this close (relative) below a whole number counts as that number:
+that far below is the division's floating error (0.3 / 0.1 = 2.9999999999999996), not a
+duration anyone meant to be shorter."""
+REMOVED_KEYS = {
+    "simulation.seed": "removed, it never had an effect; each random component has its own seed: "
+                       "disturbance.seed, disturbance.extra[i].seed, disturbance.sensor_noise.seed",
+}
+"""Keys the schema no longer has -> why: the unknown-key error says it; a log's scenario record
+may still carry them (``resolve(..., from_log=True)`` drops them with a note)."""
+
+
+def _step_tolerance(ratio: float) -> float:
+    # Capped at a thousandth of a step, so no count near MAX_STEPS gains a step that is not there.
+    return min(STEP_RTOL * ratio, 1e-3)
+
+
+def whole_steps(duration: float, timestep: float) -> int:
+    """Physics steps of the engine's horizon: the last whole step not past ``duration``.
+
+    The floor of duration / timestep, except that a ratio within ``STEP_RTOL`` below a whole
+    number counts as that number (floating error of the division, not a shorter duration).
+    """
+    ratio = duration / timestep
+    n = math.floor(ratio)
+    if (n + 1) - ratio <= _step_tolerance(ratio):
+        n += 1
+    return int(n)
+
+
+def is_whole_steps(duration: float, timestep: float) -> bool:
+    """Whether ``duration`` is a whole number of timesteps, to floating error (``whole_steps``)."""
+    ratio = duration / timestep
+    return abs(ratio - whole_steps(duration, timestep)) <= _step_tolerance(ratio)
 
 
 def _unknown(key: str, valid, where: str):
+    removed = REMOVED_KEYS.get(f"{where}{key}")
+    if removed:
+        return InputError(f"unknown key '{where}{key}': {removed}")
     near = difflib.get_close_matches(str(key), [str(v) for v in valid], n=1, cutoff=0.5)
     hint = f"; did you mean {near[0]!r}?" if near else ""
     return InputError(f"unknown key '{where}{key}'{hint} (valid: {', '.join(sorted(map(str, valid)))})")
@@ -117,9 +153,10 @@ class Scenario:
     rtol: float
     atol: float
     u_guard: float
-    seed: int
     log_rate_hz: float
     log_enabled: bool
+    notes: tuple[str, ...] = ()
+    """What ``resolve(..., from_log=True)`` dropped from a log's record, one line each (empty otherwise)."""
 
     @property
     def ny(self) -> int:
@@ -128,6 +165,11 @@ class Scenario:
     @property
     def steps_per_control(self) -> int:
         return int(round(self.control_period / self.timestep))
+
+    @property
+    def physics_steps(self) -> int:
+        """The engine's horizon in steps (``whole_steps``); the last control period may be cut short."""
+        return whole_steps(self.duration, self.timestep)
 
 
 def registered() -> dict[str, Path]:
@@ -187,9 +229,16 @@ def apply_override(raw: dict, item: str) -> None:
     table[parts[-1]] = value
 
 
-def resolve(raw: dict, name: str) -> Scenario:
-    """Fills defaults, validates every key and value, compiles the arrays."""
+def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
+    """Fills defaults, validates every key and value, compiles the arrays.
+
+    Args:
+      from_log: ``raw`` is a log's recorded scenario (``config``): keys the schema has since
+        removed (``REMOVED_KEYS``, none of which had an effect) are dropped, each with a line in
+        ``Scenario.notes``, instead of being unknown keys.
+    """
     raw = copy.deepcopy(raw)
+    notes = _drop_removed(raw) if from_log else ()
     _check_keys(raw, TOP_TABLES, "")
     for table in TOP_TABLES:
         _table(raw, table, table)
@@ -270,7 +319,7 @@ def resolve(raw: dict, name: str) -> Scenario:
     period = _number(sim["control_period"], "simulation.control_period", positive=True, allow_none=True)
     period = timestep if period is None else period
     steps = duration / timestep
-    if not 1 <= steps <= MAX_STEPS:
+    if not (steps <= MAX_STEPS and whole_steps(duration, timestep) >= 1):
         raise InvalidParameter(f"simulation.duration / simulation.timestep must be between 1 and {MAX_STEPS:.0e} "
                                f"steps, got {steps:.3g} ({duration:g} s / {timestep:g} s)")
     ratio = period / timestep
@@ -292,8 +341,6 @@ def resolve(raw: dict, name: str) -> Scenario:
     rtol = _number(sim["rtol"], "simulation.rtol", positive=True)
     atol = _number(sim["atol"], "simulation.atol", positive=True)
     u_guard = _number(sim["u_guard"], "simulation.u_guard", positive=True)
-    if isinstance(sim["seed"], bool) or not isinstance(sim["seed"], int):
-        raise InputError(f"simulation.seed must be an integer, got {sim['seed']!r}")
 
     # [logging]
     log_t = raw.get("logging", {})
@@ -322,8 +369,22 @@ def resolve(raw: dict, name: str) -> Scenario:
                     law=law, law_params=law_params, reference=reference, forces=forces, noise=noise,
                     u_max=u_max, qpos0=qpos0, qvel0=qvel0, duration=duration, timestep=timestep,
                     control_period=period, integrator=sim["integrator"], method=sim["method"],
-                    rtol=rtol, atol=atol, u_guard=u_guard, seed=sim["seed"], log_rate_hz=rate,
-                    log_enabled=log["enabled"])
+                    rtol=rtol, atol=atol, u_guard=u_guard, log_rate_hz=rate, log_enabled=log["enabled"],
+                    notes=notes)
+
+
+def _drop_removed(raw: dict) -> tuple[str, ...]:
+    """Removes ``REMOVED_KEYS`` from a log's recorded scenario (in place); one note per key."""
+    notes = []
+    for dotted, why in REMOVED_KEYS.items():
+        *path, key = dotted.split(".")
+        table = raw
+        for part in path:
+            table = table.get(part) if isinstance(table, dict) else None
+        if isinstance(table, dict) and key in table:
+            value = table.pop(key)
+            notes.append(f"{dotted} = {_short(value)} in the log's scenario record ignored: {why}")
+    return tuple(notes)
 
 
 def _vector(value, n: int, key: str) -> np.ndarray:

@@ -16,7 +16,7 @@ def load(name, *sets, duration=0.02):
 
 
 def assert_same(one, batched):
-    """Records, metrics (all but timing), status, message, final state and events: equal bit for bit."""
+    """Records, metrics (all but timing), status, message, final state, events and notes: equal bit for bit."""
     assert (one.status, one.message, one.t_end, one.steps) == (batched.status, batched.message, batched.t_end,
                                                                batched.steps)
     assert one.records.shape == batched.records.shape
@@ -26,6 +26,7 @@ def assert_same(one, batched):
     for k in one.final_state:
         assert np.array_equal(one.final_state[k], batched.final_state[k], equal_nan=True), k
     assert one.events == batched.events
+    assert (one.duration, one.notes) == (batched.duration, batched.notes)
 
 
 GROUPS = {
@@ -58,6 +59,10 @@ GROUPS = {
                   for tf, e in [(1.0, 0.002), (0.5, 0.002), (1.0, 0.0005), (0.5, 0.01), (1.0, 0.01)]],
     "arm-funnel-bands": [load("arm-funnel-bir2021", f"controller.decay={a}", f"controller.psi0={p}")
                          for a, p in [(2.0, 3.0), (4.0, 3.0), (2.0, 3.0), (2.0, 2.5)]],
+    # a duration that is not a whole number of steps (7.5 ms at 1 ms: 7 steps) and a held
+    # control period that it cuts short (ticks at 0, 2, 4, 6 ms)
+    "arm-partial-step": [load("arm-computed-torque", "simulation.timestep=1e-3", "simulation.control_period=2e-3",
+                              "logging.rate_hz=1000", f"controller.kp={k}", duration=7.5e-3) for k in (100.0, 50.0)],
     # the other model and a funnel law
     "car-funnel": [load("car-funnel-blr2018", "simulation.timestep=1e-4", f"disturbance.mismatch.mass_scale={m}",
                         duration=0.05) for m in (1.0, 1.5)],
@@ -85,6 +90,9 @@ def test_batched_runs_equal_one_by_one_runs_bit_for_bit(name):
     if name == "arm-funnel-bands":
         assert batched[0].records.tobytes() == batched[2].records.tobytes()  # the same run twice
         assert len({b.records[-1, 1:].tobytes() for b in batched}) == 3
+    if name == "arm-partial-step":
+        assert [(b.status, b.steps, b.t_end) for b in batched] == [("completed", 7, 7 * 1e-3)] * 2
+        assert all(len(b.notes) == 1 for b in batched)  # the same note as one by one (assert_same)
     if name == "arm-warning":
         assert all("MuJoCo warning" in b.message for b in batched)
         assert batched[0].t_end < batched[1].t_end  # the other simulation runs on after the first stops

@@ -114,3 +114,39 @@ def test_ctrl_c_that_became_another_exception_exits_130(monkeypatch, capsys):
     monkeypatch.setattr(cli, "cmd_list", _plain_import_error)
     with pytest.raises(ImportError):
         cli.main(["list"])
+
+
+def test_find_max_period_with_a_horizon_shorter_than_the_upper_bound_is_bad_input():
+    """Probes of fewer than one control period ran zero steps and used to count as stable."""
+    proc = run_cli("run", "arm-nfctsm", "--duration", "0.005", "--find-max-period", "--period-bounds", "1e-6", "1e-2")
+    assert proc.returncode == 2, proc.stdout
+    assert "horizon 0.005 s" in proc.stderr and "0.01 s" in proc.stderr and "stable" not in proc.stdout
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_a_probe_without_a_whole_period_in_the_horizon_never_counts_as_stable():
+    from harness import periods, scenario
+    from harness.errors import InputError
+
+    sc = scenario.load("arm-computed-torque", ["logging.enabled=false"], 1e-3)
+    with pytest.raises(InputError, match="horizon 0.001 s"):
+        periods.stable(sc, 2e-3)
+
+
+def test_period_bounds_without_find_max_period_is_bad_input():
+    proc = run_cli("run", "arm-nfctsm", "--duration", "0.001", "--period-bounds", "1e-6", "1e-3")
+    assert proc.returncode == 2, proc.stdout
+    assert "--period-bounds" in proc.stderr and "--find-max-period" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+
+
+def test_run_says_when_the_engine_stops_before_the_duration():
+    args = ("run", "arm-computed-torque", "--duration", "0.0016", "--set", "simulation.timestep=1e-3",
+            "--set", "logging.enabled=false")
+    proc = run_cli(*args)
+    assert proc.returncode == 0, proc.stderr
+    first, note = proc.stdout.splitlines()[:2]
+    assert first.endswith("completed at t = 0.001 s")
+    assert "not a whole number" in note and "0.0016 s" in note
+    out = json.loads(run_cli(*args, "--json").stdout)
+    assert out["t_end"] == 0.001 and out["duration"] == 0.0016 and len(out["notes"]) == 1

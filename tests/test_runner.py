@@ -126,3 +126,30 @@ def test_metrics_use_the_true_output_not_the_noisy_measurement():
         # Logged e is y − y_d of the true state: y equals q exactly for the arm.
         assert np.array_equal(r.column("y"), r.column("q")), backend
         np.testing.assert_allclose(r.column("e"), r.column("q") - r.column("yd"), rtol=0, atol=1e-15)
+
+
+def test_engine_stops_at_the_last_whole_step_not_past_the_duration(tmp_path):
+    """1.6 ms at a 1 ms step is one step (t_end 1 ms, not 2 ms), and the result and the run
+    record say that t_end is not the duration; a whole number of steps has no note."""
+    from harness.mcaplog import read_log
+
+    sc = scenario.load("arm-computed-torque", ["simulation.timestep=1e-3"], 1.6e-3)
+    r = runner.run(sc, "engine", out_dir=tmp_path)
+    assert r.status == "completed" and r.steps == 1 and r.t_end == 1e-3
+    assert r.duration == 1.6e-3 and len(r.notes) == 1
+    assert "not a whole number" in r.notes[0] and "0.0016" in r.notes[0] and "0.001 s" in r.notes[0]
+    out = r.to_json()
+    assert out["duration"] == 1.6e-3 and out["notes"] == r.notes
+    run = read_log(r.log).metadata["run"]
+    assert run["t_end"] == 1e-3 and run["duration"] == 1.6e-3 and run["notes"] == r.notes
+    assert "seed" not in run  # simulation.seed never had an effect; the components' seeds are in the scenario
+    whole = runner.run(scenario.load("arm-computed-torque", ["simulation.timestep=1e-3", "logging.enabled=false"],
+                                     3e-3), "engine")
+    assert whole.steps == 3 and whole.notes == [] and whole.t_end == pytest.approx(3e-3, rel=1e-15)
+    # A held control period cut short by the duration: 7 steps, ticks at 0, 2, 4 and 6 ms.
+    held = runner.run(scenario.load("arm-computed-torque", ["simulation.timestep=1e-3", "logging.enabled=false",
+                                                            "simulation.control_period=2e-3"], 7.5e-3), "engine")
+    assert held.steps == 7 and held.metrics["samples"] == 4 and len(held.notes) == 1
+    # The ODE backends integrate to the duration itself.
+    ode = runner.run(dataclasses.replace(sc, log_enabled=False), "analytic")
+    assert ode.t_end == 1.6e-3 and ode.notes == []

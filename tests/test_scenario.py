@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from harness import scenario
@@ -62,7 +63,6 @@ def test_unknown_keys_suggest_the_nearest(tables, match):
     ({"simulation": {"duration": float("nan")}}, InputError, "duration must be finite"),
     ({"simulation": {"timestep": 1e-4, "control_period": 1.5e-4}}, InvalidParameter, "whole multiple"),
     ({"simulation": {"integrator": "rk4"}}, InputError, "RK4"),
-    ({"simulation": {"seed": 1.5}}, InputError, "seed must be an integer"),
     ({"initial": {"qpos": [float("nan"), 0.0]}}, InputError, "initial.qpos must be finite"),
     ({"initial": {"qpos": [0.0]}}, InputError, "list of 2"),
     ({"reference": {"amplitude": [float("inf"), 1.0]}}, InputError, "finite"),
@@ -123,3 +123,46 @@ def test_disturbance_composition_and_noise_std():
 def test_out_of_range_law_parameters(law, field, bad):
     with pytest.raises(InvalidParameter, match=field):
         resolve(controller={"law": law, field: bad})
+
+
+@pytest.mark.parametrize("value", [3, 0, 1.5])
+def test_simulation_seed_is_an_unknown_key_that_names_the_component_seeds(value, tmp_path):
+    """It never had an effect (each component has its own seed), so it is not accepted."""
+    with pytest.raises(InputError, match=r"unknown key 'simulation.seed'.*never had an effect.*disturbance.seed"):
+        resolve(simulation={"seed": value})
+    with pytest.raises(InputError, match="simulation.seed"):
+        scenario.load("arm-nfctsm", [f"simulation.seed={value}"])
+    path = tmp_path / "old.toml"
+    text = scenario.to_toml(scenario.load("arm-nfctsm").config)
+    path.write_text(text.replace("[simulation]\n", f"[simulation]\nseed = {value}\n", 1))
+    with pytest.raises(InputError, match="unknown key 'simulation.seed'"):
+        scenario.load(str(path))
+    assert "seed" not in scenario.resolve(BASE, "x").config["simulation"]
+
+
+def test_a_log_record_with_simulation_seed_resolves_as_before_with_a_note():
+    """Logs written before the key was removed record it in their scenario: ``from_log`` drops it."""
+    sc = scenario.load("arm-nfctsm-disturbed", duration=0.5)
+    assert sc.notes == ()
+    old = {**sc.config, "simulation": {**sc.config["simulation"], "seed": 7}}
+    again = scenario.resolve(old, sc.name, from_log=True)
+    assert again.config == sc.config and "seed" not in again.config["simulation"]
+    assert len(again.notes) == 1
+    assert "simulation.seed" in again.notes[0] and "never had an effect" in again.notes[0]
+    assert np.array_equal(again.forces.tones, sc.forces.tones) and np.array_equal(again.noise, sc.noise)
+    assert scenario.resolve(sc.config, sc.name, from_log=True).notes == ()  # a log written after
+    with pytest.raises(InputError, match="simulation.seed"):
+        scenario.resolve(old, sc.name)  # only a log's record may carry it
+
+
+@pytest.mark.parametrize("duration,timestep,steps", [
+    (1.6e-3, 1e-3, 1),    # not a whole number of steps: the last whole step not past the duration
+    (2.5e-3, 1e-3, 2),
+    (3e-3, 1e-3, 3),
+    (0.3, 0.1, 3),        # 0.3 / 0.1 = 2.9999999999999996: floating error, 3 steps
+    (0.7, 0.1, 7),        # 6.999999999999999
+    (1e-3, 1e-3, 1),
+    (10.0, 5e-6, 2_000_000),  # 1999999.9999999998
+])
+def test_whole_steps_floors_with_a_tolerance_for_floating_error(duration, timestep, steps):
+    assert scenario.whole_steps(duration, timestep) == steps

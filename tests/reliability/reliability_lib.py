@@ -692,7 +692,7 @@ def _get(table, path):
 # Keys the scenario format has, by table, so mutations also hit keys a file may omit.
 SCENARIO_KEYS = {
     "simulation": ["duration", "timestep", "control_period", "integrator", "method", "rtol", "atol",
-                   "u_guard", "seed"],
+                   "u_guard"],
     "logging": ["rate_hz", "enabled"],
     "disturbance": ["kind", "amplitude", "omega", "phase", "bias", "t_step", "bandwidth", "tones", "seed",
                     "u_max", "mismatch", "sensor_noise", "extra"],
@@ -1106,7 +1106,7 @@ def oracle_engine(sc, max_steps: int | None = None, after_guard: int = 100) -> d
     data.qvel[:] = sc.qvel0
     ny, nu, nv = sc.ny, model.nu, model.nv
     h, K = sc.timestep, sc.steps_per_control
-    n_total = int(round(sc.duration / h)) if max_steps is None else max_steps
+    n_total = sc.physics_steps if max_steps is None else max_steps
     z = sc.law.initial_state(ny).astype(float)
     meas, y, ydot = np.empty(2 * nv), np.empty(ny), np.empty(ny)
     yd, yd1, yd2, f = np.empty(ny), np.empty(ny), np.empty(ny), np.empty(ny)
