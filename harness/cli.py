@@ -10,11 +10,12 @@ import argparse
 import contextlib
 import json
 import math
+import os
 import signal
 import sys
 import threading
 
-from harness.errors import HarnessError, InputError
+from harness.errors import HarnessError, InputError, OutputError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -34,11 +35,28 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def _int(text: str) -> int:
+MAX_SAMPLES = 1_000_000
+"""validate holds every state and its results in memory (~0.8 kB per state on the arm,
+``/usr/bin/time -f %M harness validate --model two_link_arm --samples 100000 --no-accuracy``):
+a million states is under 1 GB; a billion would exhaust any machine before the first check."""
+
+
+def _samples(text: str) -> int:
+    value = _positive_int(text)
+    if value > MAX_SAMPLES:
+        raise argparse.ArgumentTypeError(f"at most {MAX_SAMPLES} states (they are held in memory), got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    """A random seed: numpy's generators take integers in [0, 2**128)."""
     try:
-        return int(text)
+        value = int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if not 0 <= value < 2**128:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**128), got {value}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,9 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "MuJoCo at random states, check the structural identities, and "
                                    "measure the engine's integration accuracy.")
     v.add_argument("--model", default="all", help="two_link_arm, mass_on_car or all (default: all)")
-    v.add_argument("--samples", type=_positive_int, default=1000, metavar="N",
-                   help="random states per model (default: 1000)")
-    v.add_argument("--seed", type=_int, default=0, metavar="S", help="random seed (default: 0)")
+    v.add_argument("--samples", type=_samples, default=1000, metavar="N",
+                   help=f"random states per model, at most {MAX_SAMPLES} (default: 1000)")
+    v.add_argument("--seed", type=_seed, default=0, metavar="S", help="random seed (default: 0)")
     v.add_argument("--mjcf", metavar="PATH", help="validate this MJCF against the named analytic model")
     v.add_argument("--no-accuracy", action="store_true", help="skip the integrator accuracy study")
     v.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
@@ -146,10 +164,13 @@ def cmd_replay(args) -> int:
     if args.plot:
         from harness import plots
         from harness.mcaplog import read_log
+        from harness.safeout import output_dir
 
         data = read_log(path)
+        plots.check_channels(data.channels)
+        plot_dir = output_dir(args.plot, "--plot")
         title = out["summary"]["scenario"] or path.stem
-        out["figures"] = [str(p) for p in plots.standard_figures(data.channels, title, Path(args.plot))]
+        out["figures"] = [str(p) for p in plots.standard_figures(data.channels, title, plot_dir)]
     rc = 0
     if args.verify:
         out["verify"] = replay.verify(path)
@@ -216,9 +237,12 @@ def cmd_reproduce(args) -> int:
 
     from harness import reproduce
 
+    from harness.safeout import output_dir
+
+    out_dir = output_dir(args.out)
     update, done = _progress_printer()
     try:
-        data = reproduce.reproduce(Path(args.out), quick=args.quick, workers=args.workers, progress=update)
+        data = reproduce.reproduce(out_dir, quick=args.quick, workers=args.workers, progress=update)
     finally:
         done()
     failed = [r for r in data["runs"] if r["status"] == "error"]
@@ -485,12 +509,58 @@ def _interrupted() -> int:
     return 130
 
 
+class _CheckedStdout:
+    """Standard output whose write errors (closed pipe, full device) are an ``OutputError``.
+
+    Without it, ``harness list | true`` or ``> /dev/full`` ended in a traceback (exit 1, the
+    code of a failed check), and an OSError from the output could not be told from one of the
+    command's own files.
+    """
+
+    def __init__(self, inner):
+        self._inner = inner
+
+    def _checked(self, fn, *args):
+        try:
+            return fn(*args)
+        except OSError as e:
+            raise OutputError(f"cannot write to standard output: {e.strerror or e}") from None
+
+    def write(self, text):
+        return self._checked(self._inner.write, text)
+
+    def flush(self):
+        return self._checked(self._inner.flush)
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+
+@contextlib.contextmanager
+def _checked_stdout():
+    inner = sys.stdout
+    sys.stdout = _CheckedStdout(inner)
+    try:
+        yield
+        sys.stdout.flush()
+    except OutputError:
+        # nothing more can reach it: later flushes (at exit) go to /dev/null instead of raising again
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, inner.fileno())
+            os.close(devnull)
+        raise
+    finally:
+        sys.stdout = inner
+
+
 def main(argv=None) -> int:
     with _noting_sigint() as sigint:
         parser = build_parser()
         args = parser.parse_args(argv)
         try:
-            return args.func(args)
+            with _checked_stdout():
+                return args.func(args)
         except KeyboardInterrupt:
             return _interrupted()
         except Exception as exc:

@@ -31,5 +31,9 @@ class EngineError(HarnessError):
     exit_code = 1
 
 
+class OutputError(HarnessError):
+    """Standard output cannot be written (closed pipe, full device): the result cannot be shown."""
+
+
 class LogError(HarnessError):
     """A log that cannot be written or read: damaged, truncated, not an MCAP."""

@@ -14,6 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from harness.errors import LogError  # noqa: E402
+
 
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
@@ -22,8 +24,25 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+NEEDED = {"/tracking": ("e", "rho"), "/control": ("u",)}
+"""The channels and fields every standard figure set draws from."""
+
+
+def check_channels(channels: dict) -> None:
+    """Raises LogError naming what of ``NEEDED`` the channels lack."""
+    missing = [f"{topic}.{f}" for topic, fields in NEEDED.items() for f in fields
+               if f not in channels.get(topic, {})]
+    if missing:
+        raise LogError(f"cannot draw the standard figures: the log has no {', '.join(missing)}")
+
+
 def standard_figures(channels: dict, title: str, out_dir: Path) -> list[Path]:
-    """Errors with their constraint band, control inputs, ξ and θ̂ (when the law has them)."""
+    """Errors with their constraint band, control inputs, ξ and θ̂ (when the law has them).
+
+    Raises:
+        LogError: ``channels`` lacks one of ``NEEDED`` (nothing is drawn).
+    """
+    check_channels(channels)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = []

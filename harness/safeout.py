@@ -1,4 +1,10 @@
-"""Writing an output file without ever replacing what the harness did not write.
+"""Output the user names: folders that are usable before any work starts, files that never
+replace what the harness did not write.
+
+:func:`output_dir` is the one way a command gets its ``--out`` (or ``--plot``) folder: it is
+created with its parents, or the command stops with one line before it has run or written
+anything (a regular file in the way, a path under ``/proc``, a name over the file system's
+limit, no permission), and a folder it created on the way to failing is removed again.
 
 Every command that writes a file a user named (``harness recover IN OUT`` and whatever adopts
 :func:`write_new`) goes through here. The rules:
@@ -31,7 +37,7 @@ from harness.errors import InputError
 
 T = TypeVar("T")
 
-_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+_KINDS = ((stat.S_ISREG, "a regular file"), (stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
           (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
           (stat.S_ISLNK, "a symbolic link"))
 
@@ -41,6 +47,42 @@ def _kind(mode: int) -> str:
         if test(mode):
             return name
     return "not a regular file"
+
+
+def output_dir(path, what: str = "--out") -> pathlib.Path:
+    """The folder ``path``, created with its parents, writable; else ``InputError`` naming ``what``.
+
+    Args:
+        path: the folder a user named (or a command's default).
+        what: how the user named it, for the message (``--out``, ``--plot``).
+
+    Returns:
+        ``path`` as a Path.
+    """
+    path = pathlib.Path(path)
+    created = []
+    p = path
+    while not os.path.lexists(p) and p != p.parent:
+        created.append(p)
+        p = p.parent
+    try:
+        for folder in reversed(created):
+            os.mkdir(folder)
+    except OSError as e:
+        for folder in created:  # only what this call made, deepest first
+            with contextlib.suppress(OSError):
+                os.rmdir(folder)
+        why = "a file is in the way" if isinstance(e, (FileExistsError, NotADirectoryError)) else e.strerror or e
+        raise InputError(f"{what} {path}: cannot create the folder: {why}") from None
+    try:
+        st = os.stat(path)
+    except OSError as e:
+        raise InputError(f"{what} {path}: {e.strerror or e}") from None
+    if not stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{what} {path}: exists and is {_kind(st.st_mode)}, not a folder")
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise InputError(f"{what} {path}: the folder is not writable")
+    return path
 
 
 def check_target(path: pathlib.Path, *, force: bool = False) -> None:
