@@ -210,9 +210,8 @@ def verify(path) -> dict:
     recorded_versions = recorded_versions if isinstance(recorded_versions, dict) else {}
     diffs = version_differences(recorded_versions)
     builds = version_differences(recorded_versions, HARNESS_KEYS)
-    notes: list[str] = []
     sc = scenario.resolve(config, name, from_log=True)
-    notes += list(getattr(sc, "notes", ()))
+    notes = list(sc.notes)
     with tempfile.TemporaryDirectory() as tmp:
         fresh_path = Path(tmp) / "verify.mcap"
         result = runner.run(sc, backend, log_file=fresh_path, mjcf_xml=mjcf, nominal_xml=nominal)
@@ -257,6 +256,8 @@ def verify(path) -> dict:
         for k in sorted(set(run_logged) | set(run_new)):
             if k in VOLATILE_RUN_KEYS:
                 continue
+            if k == "scenario_sha256" and sc.notes:
+                continue  # the record held keys since removed: checked against the record itself below
             if k not in run_new:
                 if k in LEGACY_RUN_KEYS:
                     notes.append(f"run.{k} ignored: {LEGACY_RUN_KEYS[k]}")
@@ -282,6 +283,9 @@ def verify(path) -> dict:
             cmp.problems.append("run.mjcf_sha256 does not match the model.xml attachment")
         if run_logged.get("scenario_sha256") not in (None, runlog.scenario_sha256(config)):
             cmp.problems.append("run.scenario_sha256 does not match the scenario record")
+    horizon = runner.horizon_note(sc) if backend == "engine" else ""
+    if horizon and any("shape" in p for p in cmp.problems):
+        notes.append(f"{horizon}; older builds rounded to the nearest step, so a log they wrote holds other rows")
     if cmp.values == 0 or not channels:
         cmp.problems.append("nothing was compared: the log holds no data channel")
     passed = not cmp.problems

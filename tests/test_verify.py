@@ -78,3 +78,20 @@ def test_a_salvaged_log_never_passes(log, tmp_path):
     recover(cut, salvaged)
     v = replay.verify(salvaged)
     assert not v["passed"] and any("no run record" in p for p in v["problems"])
+
+
+def test_a_log_from_before_simulation_seed_was_removed_verifies_with_a_note(log, tmp_path):
+    """Older builds recorded simulation.seed (which never had an effect) and a run-record seed."""
+    from harness import runlog
+
+    d = tamper.copy_of(read_log(log))
+    d.metadata["scenario"]["config"]["simulation"]["seed"] = 0
+    d.metadata["run"]["seed"] = 0
+    d.metadata["run"]["scenario_sha256"] = runlog.scenario_sha256(d.metadata["scenario"]["config"])
+    old = tamper.write(d, tmp_path / "old.mcap")
+    v = replay.verify(old)
+    assert v["passed"], v["problems"]
+    assert any("simulation.seed" in n for n in v["notes"]) and any(n.startswith("run.seed ignored") for n in v["notes"])
+    d.metadata["run"]["scenario_sha256"] = "0" * 64  # the record's own hash is still checked
+    v = replay.verify(tamper.write(d, tmp_path / "old-forged.mcap"))
+    assert not v["passed"] and any("scenario_sha256" in p for p in v["problems"])
