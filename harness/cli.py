@@ -335,7 +335,10 @@ def cmd_run(args) -> int:
         raise InputError(f"--duration must be a positive number, got {args.duration!r}")
     sc = scenario.load(args.scenario, args.overrides, args.duration)
     if args.show_config:
-        print(scenario.to_toml(sc.config), end="")
+        if args.json:
+            print(json.dumps(sc.config, indent=2, default=_json_default))
+        else:
+            print(scenario.to_toml(sc.config), end="")
         return 0
     if args.find_max_period:
         from harness import periods

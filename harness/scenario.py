@@ -11,10 +11,15 @@ key and suggest the nearest valid one (or, for a key the schema removed, say why
 
 from __future__ import annotations
 
+import codecs
 import copy
 import dataclasses
 import difflib
+import json
 import math
+import os
+import re
+import stat
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -177,17 +182,50 @@ def registered() -> dict[str, Path]:
     return {p.stem: p for p in sorted(SCENARIO_DIR.glob("*.toml"))}
 
 
+MAX_FILE_BYTES = 1 << 20
+"""Largest scenario or sweep file read: they are a few kB; the cap stops a mistaken path (a
+log, a disk image, ``/dev/zero``) from being read whole into memory."""
+_UTF16_32_BOMS = (codecs.BOM_UTF32_LE, codecs.BOM_UTF32_BE, codecs.BOM_UTF16_LE, codecs.BOM_UTF16_BE)
+
+
 def load_file(path: Path, what: str = "scenario") -> dict:
-    """Reads a TOML file (a scenario, or a sweep with ``what="sweep"``); InputError if unreadable."""
+    """Reads a TOML file (a scenario, or a sweep with ``what="sweep"``); InputError if unreadable.
+
+    The file must be a regular file of at most ``MAX_FILE_BYTES``, UTF-8 (a leading UTF-8 byte
+    order mark, which some editors write, is skipped), valid TOML and not nested past what
+    the parser can follow; each failure is one line naming the file.
+    """
+    path = Path(path)
     try:
-        with open(path, "rb") as fh:
-            return tomllib.load(fh)
+        # O_NONBLOCK: opening a FIFO would otherwise wait for a writer forever
+        with os.fdopen(os.open(path, os.O_RDONLY | os.O_NONBLOCK), "rb") as fh:
+            st = os.fstat(fh.fileno())
+            if not stat.S_ISREG(st.st_mode):
+                raise InputError(f"{what} {path} is not a regular file")
+            data = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise InputError(f"{what} file not found: {path}") from None
+    except IsADirectoryError:
+        raise InputError(f"{what} {path} is not a regular file") from None
+    except OSError as exc:
+        raise InputError(f"cannot read {what} {path}: {exc.strerror or exc}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise InputError(f"{what} {path} is larger than {MAX_FILE_BYTES >> 20} MiB: not a {what} file")
+    if data.startswith(_UTF16_32_BOMS):
+        raise InputError(f"{what} {path} is UTF-16 or UTF-32 text; TOML files are UTF-8 (save it as UTF-8)")
+    if data.startswith(codecs.BOM_UTF8):
+        data = data[len(codecs.BOM_UTF8):]
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{what} {path} is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset "
+                         f"{exc.start})") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{what} {path} is not valid TOML: {exc}") from None
-    except OSError as exc:
-        raise InputError(f"cannot read {what} {path}: {exc.strerror}") from None
+    except RecursionError:
+        raise InputError(f"{what} {path} is nested too deeply to parse") from None
 
 
 def load(name_or_path: str, overrides: list[str] | None = None, duration: float | None = None) -> Scenario:
@@ -221,6 +259,8 @@ def apply_override(raw: dict, item: str) -> None:
         value = tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         value = text
+    except RecursionError:
+        raise InputError(f"--set {key}: the value is nested too deeply to parse") from None
     table = raw
     for p in parts[:-1]:
         table = table.setdefault(p, {})
@@ -409,15 +449,32 @@ def _plain(v):
     return v
 
 
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _toml_string(s: str) -> str:
+    """A TOML basic string: JSON's escapes are TOML's, plus DEL, which TOML also counts as a control."""
+    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
+
+
+def _toml_key(k) -> str:
+    k = str(k)
+    return k if _BARE_KEY.fullmatch(k) else _toml_string(k)
+
+
 def to_toml(config: dict) -> str:
-    """Prints a resolved scenario as TOML (tables, scalars, lists, arrays of tables)."""
+    """Prints a resolved scenario as TOML (tables, scalars, lists, arrays of tables).
+
+    Any string (newlines, control characters, quotes) and any key (dots, spaces) comes out as
+    valid TOML that reads back to the same value; None, which TOML lacks, prints as "none".
+    """
     lines: list[str] = []
 
     def value(v):
         if isinstance(v, bool):
             return "true" if v else "false"
         if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+            return _toml_string(v)
         if v is None:
             return '"none"'
         if isinstance(v, float):
@@ -433,16 +490,16 @@ def to_toml(config: dict) -> str:
         if prefix:
             lines.append(f"\n[{prefix}]")
         for k, v in scalars.items():
-            lines.append(f"{k} = {value(v)}")
+            lines.append(f"{_toml_key(k)} = {value(v)}")
         for k, v in t.items():
             if isinstance(v, list) and v and isinstance(v[0], dict):
                 for item in v:
-                    lines.append(f"\n[[{prefix}.{k}]]")
+                    lines.append(f"\n[[{prefix}.{_toml_key(k)}]]" if prefix else f"\n[[{_toml_key(k)}]]")
                     for kk, vv in item.items():
-                        lines.append(f"{kk} = {value(vv)}")
+                        lines.append(f"{_toml_key(kk)} = {value(vv)}")
         for k, v in t.items():
             if isinstance(v, dict):
-                table(f"{prefix}.{k}" if prefix else k, v)
+                table(f"{prefix}.{_toml_key(k)}" if prefix else _toml_key(k), v)
 
     table("", config)
     return "\n".join(lines).lstrip() + "\n"

@@ -49,3 +49,15 @@ def test_replay_plot_into_a_file_or_without_tracking(tmp_path):
     bare = tamper.write(d, tmp_path / "no-tracking.mcap")
     proc = run_cli("replay", str(bare), "--plot", str(tmp_path / "figs"))
     assert one_line_error(proc) and "/tracking.e" in proc.stderr and not (tmp_path / "figs").exists()
+
+
+def test_show_config_json_is_json_and_says_what_the_toml_says():
+    import json
+    import tomllib
+
+    as_json = run_cli("run", "arm-nfctsm", "--show-config", "--json")
+    as_toml = run_cli("run", "arm-nfctsm", "--show-config")
+    assert as_json.returncode == 0 and as_toml.returncode == 0
+    config = json.loads(as_json.stdout)
+    assert config["controller"]["law"] == "nfctsm"
+    assert config.keys() == tomllib.loads(as_toml.stdout).keys()

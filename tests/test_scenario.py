@@ -1,9 +1,15 @@
 """Scenario files: defaults in one place, unknown keys named with a suggestion, bad values."""
 
+import codecs
 import math
+import os
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from harness import scenario
 from harness.errors import InputError, InvalidParameter
@@ -166,3 +172,44 @@ def test_a_log_record_with_simulation_seed_resolves_as_before_with_a_note():
 ])
 def test_whole_steps_floors_with_a_tolerance_for_floating_error(duration, timestep, steps):
     assert scenario.whole_steps(duration, timestep) == steps
+
+
+# --- files that once crashed the reader, and --show-config's TOML ---------------------------
+
+@pytest.mark.parametrize("content, why", [
+    (b"\xff\xfe[\x00m\x00", "UTF-16"),
+    (b"[model]\nname = '\xff'\n", "not UTF-8"),
+    (("a = " + "[" * 5000 + "]" * 5000).encode(), "nested too deeply"),
+    (b"[model\n", "not valid TOML"),
+])
+def test_unreadable_files_are_one_line(tmp_path, content, why):
+    path = tmp_path / "bad.toml"
+    path.write_bytes(content)
+    with pytest.raises(InputError, match=why) as err:
+        scenario.load(str(path))
+    assert "\n" not in str(err.value)
+
+
+def test_special_files_are_refused_without_reading(tmp_path):
+    os.mkfifo(tmp_path / "fifo.toml")  # opening it for reading would wait for a writer forever
+    for path in ("/dev/zero", str(tmp_path / "fifo.toml"), str(tmp_path)):
+        with pytest.raises(InputError, match="not a regular file"):
+            scenario.load_file(Path(path))
+    big = tmp_path / "big.toml"
+    big.write_bytes(b"#" * (scenario.MAX_FILE_BYTES + 1))
+    with pytest.raises(InputError, match="larger than"):
+        scenario.load_file(big)
+
+
+def test_a_utf8_byte_order_mark_is_skipped(tmp_path):
+    text = scenario.registered()["arm-nfctsm"].read_bytes()
+    path = tmp_path / "bom.toml"
+    path.write_bytes(codecs.BOM_UTF8 + text)
+    assert scenario.load(str(path)).config == scenario.load("arm-nfctsm").config
+
+
+@settings(max_examples=200, deadline=None)
+@given(description=st.text(), key=st.text(min_size=1))
+def test_show_config_toml_reads_back_for_any_string_and_key(description, key):
+    config = {"meta": {"description": description}, "model": {"name": "two_link_arm", "variant": {key: 1.0}}}
+    assert tomllib.loads(scenario.to_toml(config)) == config
