@@ -365,6 +365,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     """
     if not scenarios:
         return []
+    capi.require_jit("a batched sweep")
     nsim = len(scenarios)
     key = group_key(scenarios[0])
     for sc in scenarios[1:]:
@@ -437,10 +438,10 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
             blocks, flags = _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_records, intr,
                                   errors)
         wall = time.perf_counter() - t0
-    except BaseException:
+    except BaseException as exc:
         for sink in sinks:
             if sink is not None:
-                sink.abort()
+                sink.abort(exc)
         raise
 
     h = sc0.timestep
@@ -472,10 +473,10 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
         if sinks[s] is not None:
             try:
                 result.log = str(sinks[s].finish(result))
-            except BaseException:
+            except BaseException as exc:
                 for sink in sinks[s + 1:]:
                     if sink is not None:
-                        sink.abort()
+                        sink.abort(exc)
                 raise
         results.append(result)
     return results

@@ -84,6 +84,19 @@ _timer_saved = None
 _keep_timers = False
 
 
+def require_jit(what: str) -> None:
+    """InputError when numba's JIT is off (``NUMBA_DISABLE_JIT=1``): the loops that call
+    MuJoCo through this module's intrinsics cannot run as plain Python. Checked before a log
+    or a result exists, so such a run leaves nothing that looks finished."""
+    import numba
+
+    if numba.config.DISABLE_JIT:
+        from harness.errors import InputError
+
+        raise InputError(f"{what} needs numba's compiler, and NUMBA_DISABLE_JIT=1 is set: the compiled loops "
+                         f"call MuJoCo's C API and cannot run as Python (unset it; the analytic backend runs without)")
+
+
 @contextlib.contextmanager
 def engine_timers_kept():
     """Within: ``engine_timers_off`` does nothing (benchmarks: the harness on MuJoCo's default)."""

@@ -154,7 +154,9 @@ class RunLog:
     """Sink for the runner: rows in, MCAP channels out."""
 
     def __init__(self, path: Path, scenario, backend: str, layout: Layout, true_plant, nominal_plant):
-        path.parent.mkdir(parents=True, exist_ok=True)
+        from harness.safeout import output_dir
+
+        output_dir(path.parent)
         self.layout = layout
         self.backend = backend
         self.cols = layout.columns()
@@ -164,6 +166,7 @@ class RunLog:
         for topic, fields in self.mapping.items():
             self.writer.add_channel(topic, {f: self._width(c, sub) for f, (c, sub) in fields.items()})
         self.config = scenario.config
+        self.scenario_name = scenario.name
         self.mjcf = true_plant.xml
         self.writer.metadata("scenario", {"name": scenario.name, "backend": backend, "config": scenario.config})
         self.writer.metadata("versions", versions())
@@ -197,9 +200,25 @@ class RunLog:
         self.writer.metadata("metrics", result.metrics)
         return self.writer.close()
 
-    def abort(self) -> None:
-        """Closes the file after an error inside the run (what was written stays readable)."""
+    def abort(self, exc: BaseException | None = None) -> None:
+        """Closes the file after an error inside the run: what was written stays readable, and
+        a run record with status ``error`` (``interrupted`` for a KeyboardInterrupt) and the
+        error's one line says the run did not finish, so the log never looks like a result."""
+        status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
+        message = " ".join(str(exc).split()) if exc is not None else ""
+        if exc is not None and type(exc).__name__ not in message:
+            message = f"{type(exc).__name__}: {message}" if message else type(exc).__name__
+        try:
+            counts = dict(self.counts)
+            counts["/events"] = 1
+            self.writer.event(0.0, "ERROR", "runner", f"the run stopped on an error: {message}")
+            self.writer.metadata("run", {"scenario": self.scenario_name, "backend": self.backend,
+                                         "status": status, "message": message, "message_counts": counts,
+                                         "scenario_sha256": scenario_sha256(self.config),
+                                         "mjcf_sha256": hashlib.sha256(self.mjcf.encode()).hexdigest()})
+        except Exception:  # noqa: BLE001 - the original error is the one to report
+            pass
         try:
             self.writer.close()
-        except Exception:  # noqa: BLE001 - the original error is the one to report
+        except Exception:  # noqa: BLE001
             pass

@@ -148,6 +148,8 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
     """
     if backend not in BACKENDS:
         raise InputError(f"unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
+    if backend != "analytic":
+        capi.require_jit(f"the {backend} backend")
     nominal, true = plants(sc, mjcf_xml, nominal_xml)
     layout = layout_for(sc, true)
     y0 = _initial_error(sc, nominal)
@@ -168,9 +170,9 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
                         threaded.join()
             else:
                 out = _run_ode(sc, nominal, true, layout, backend, sink, progress, intr)
-    except BaseException:
+    except BaseException as exc:
         if sink is not None:
-            sink.abort()
+            sink.abort(exc)
         raise
     wall = time.perf_counter() - t0
     result = assemble(sc, backend, layout, out, wall, y0)

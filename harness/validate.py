@@ -31,6 +31,7 @@ class ModelReport:
 
 def validate_plant(plant: Plant, samples: int, seed: int, *, with_accuracy: bool = True) -> ModelReport:
     """Runs the engine comparisons, the identities and (optionally) the accuracy study."""
+    capi.require_jit("harness validate")
     with capi.engine_timers_off():
         qpos, qvel, qacc = crosscheck.sample_states(plant, samples, seed)
         s = crosscheck.engine_samples(plant, qpos, qvel, qacc)

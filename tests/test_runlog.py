@@ -236,3 +236,37 @@ def test_summary_of_partial_log_says_unfinished(tmp_path):
     out = tmp_path / "s.mcap"
     recover(Path(str(path) + ".partial"), out)
     assert replay.summary(out)["status"].startswith("unfinished")
+
+
+def test_a_run_that_raises_leaves_a_log_that_says_so(tmp_path, monkeypatch):
+    """An unexpected error inside a backend: the log is readable, its run record says error
+    and why (before, it was a finished-looking .mcap with no run record)."""
+    def broken(sc, nominal, true, layout, sink, progress, intr):
+        raise RuntimeError("backend\nfailed")
+
+    monkeypatch.setattr(runner, "_run_engine", broken)
+    sc = scenario.load("arm-computed-torque", duration=0.05)
+    with pytest.raises(RuntimeError):
+        runner.run(sc, "engine", log_file=tmp_path / "broken.mcap")
+    data = read_log(tmp_path / "broken.mcap")
+    run = data.metadata["run"]
+    assert run["status"] == "error" and run["message"] == "RuntimeError: backend failed"
+    assert run["message_counts"] == data.message_counts
+    assert replay.summary(tmp_path / "broken.mcap")["status"] == "error"
+
+
+def test_numba_jit_disabled_is_one_line_and_leaves_no_log(tmp_path):
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    for backend in ("engine", "engine-ode"):
+        proc = subprocess.run([sys.executable, "-m", "harness", "run", "arm-computed-torque", "--backend", backend,
+                               "--duration", "0.01", "--out", str(tmp_path / "out")], cwd=ROOT, env=env,
+                              capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+        assert "NUMBA_DISABLE_JIT" in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_run_out_that_is_a_file_is_one_line(tmp_path):
+    (tmp_path / "afile").write_text("keep")
+    proc = run_cli("run", "arm-computed-torque", "--duration", "0.01", "--out", str(tmp_path / "afile"))
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and "not a folder" in proc.stderr
