@@ -5,27 +5,50 @@ it calls (a law kernel inside the dispatch, a model kernel inside the engine loo
 stale kernel would run silently. Keying the whole cache on every source file of
 ``models/``, ``controllers/`` and ``harness/`` makes any edit start a fresh cache.
 Imported first by each package, before numba is.
+
+``sources_sha256`` is that hash, and the one place that says which files are "the harness's
+sources": a resumed sweep keys its rows on it too (``harness.sweepspec.run_key``), so a file
+that can change a run's result (added here, for the cache's sake or the results') can never
+leave a stale kernel or a stale row behind.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 from pathlib import Path
 
 _ROOT = Path(__file__).resolve().parents[1]
+_SOURCES = (("models", ("*.py", "*.xml")), ("controllers", ("*.py",)), ("harness", ("*.py",)))
+"""Folder and file patterns of the sources; the models' MJCF is there because the plant (and
+its analytic twin's parameters) is read from it, so an edit of it changes results."""
+
+
+@functools.cache
+def sources_sha256() -> str:
+    """SHA-256 (hex) of the harness's sources: every file of ``_SOURCES``, names and bytes.
+
+    Computed once per process, when the package is first imported: it describes the code the
+    process runs, even if the files are edited while it runs.
+    """
+    h = hashlib.sha256()
+    for pkg, patterns in _SOURCES:
+        # recursive: a kernel in a subpackage left out of the key would run stale
+        paths = sorted({p for pattern in patterns for p in (_ROOT / pkg).rglob(pattern)
+                        if "__pycache__" not in p.parts})
+        for path in paths:
+            h.update(path.relative_to(_ROOT).as_posix().encode())
+            h.update(path.read_bytes())
+    return h.hexdigest()
 
 
 def _configure() -> None:
+    sources_sha256()  # now, at the first import: the code this process runs
     if "NUMBA_CACHE_DIR" in os.environ:
         return
-    h = hashlib.sha256()
-    for pkg in ("models", "controllers", "harness"):
-        for path in sorted((_ROOT / pkg).glob("*.py")):
-            h.update(path.name.encode())
-            h.update(path.read_bytes())
     base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "el-harness" / "numba"
-    os.environ["NUMBA_CACHE_DIR"] = str(base / h.hexdigest()[:16])
+    os.environ["NUMBA_CACHE_DIR"] = str(base / sources_sha256()[:16])
 
 
 _configure()

@@ -1,11 +1,20 @@
 """Sweeps at scale: ``harness sweep SPEC.toml`` runs every point of a sweep file in parallel.
 
-The parent validates every run (``sweepspec.validate``) before any starts, skips the runs a
-previous invocation with the same ``--out`` already finished (``sweeptable``), plans tasks
+The parent validates every run (``sweepspec.validate``) before any starts and keys it
+(``sweepspec.SweepSpec.run_key``: its resolved scenario, the backend and the hash of the
+harness's sources), skips the runs a previous invocation with the same ``--out`` already
+finished under the same key with their log still there (``sweeptable``: resume), plans tasks
 and hands them to an executor: a local process pool (``concurrent.futures``, one worker per
 core by default) or, with ``--scheduler tcp://...`` (or the spec's ``scheduler``), a Dask
 cluster through ``dask.distributed.Client.get_executor``, the same code path. Rows are
 written as soon as their task returns.
+
+Resume never reports a result that is not the current configuration's, and never drops one:
+the key changes when the base scenario file, a default or the code does, so such a run is run
+again; the old row is moved to ``OUT/superseded.jsonl`` (counted in the summary), not deleted.
+A sweep with other columns (varied parameters, collected metrics) than the table in OUT is
+refused in one line before OUT is touched (``sweeptable.check_identity``). A reused row takes
+the run's current index, and its log is renamed to match.
 
 Tasks: on the engine backend, runs that share a compiled model (``batch_backend.group_key``)
 go in chunks of up to ``batch_size`` simulations stepped together by one
@@ -40,7 +49,7 @@ import sys
 import time
 from pathlib import Path
 
-from harness import runlog, sweepspec, sweeptable
+from harness import _numba_cache, runlog, sweepspec, sweeptable
 from harness.errors import HarnessError, InputError
 
 MAX_ATTEMPTS = 3
@@ -316,6 +325,71 @@ def _warm_up(spec: sweepspec.SweepSpec, scenarios: list) -> None:
         pass  # only compiling matters here; the run itself is one of the sweep's
 
 
+@dataclasses.dataclass
+class Resume:
+    """What a previous invocation left in OUT, matched to the current runs (read only)."""
+
+    kept: dict
+    """Run key -> its finished row, to reuse (index and log already the current run's)."""
+    renames: list
+    """(key, log as it is, log as the current index names it) for the kept rows whose index moved."""
+    superseded: list
+    """Rows whose key no current run has (an earlier configuration): moved, never dropped."""
+    log_missing: int
+    """Finished rows of current runs whose log is gone (run again)."""
+
+
+def match_previous(runs: list, previous: dict, log_dir: Path) -> Resume:
+    """Which previous rows are reused as they are, which runs run again, which rows are superseded.
+
+    A row is reused when its key is a current run's, it is final and its log exists (an
+    ``error`` row, which has no log, needs none); it takes the run's index and values.
+    """
+    current = {run.key for run in runs}
+    res = Resume({}, [], [r for k, r in previous.items() if k not in current], 0)
+    for run in runs:
+        row = previous.get(run.key)
+        if row is None or not row.get("final", True):
+            continue
+        row = {**row, "index": run.index, **run.values}
+        if row.get("log") is not None:
+            log = Path(row["log"])
+            local = log_dir / log.name  # OUT moved or copied: its own logs/ is where the log is now
+            log = local if local.is_file() else log
+            if not log.is_file():
+                res.log_missing += 1
+                continue
+            target = log_file(str(log_dir), RunItem(run.index, run.key, {}, ()))
+            if log.parent == log_dir and log != target:
+                res.renames.append((run.key, log, target))
+                log = target
+            row["log"] = str(log)
+        elif row.get("status") != "error":
+            res.log_missing += 1  # a run that produced a result logs it: the log is what is missing
+            continue
+        res.kept[run.key] = row
+    return res
+
+
+def _open_out(spec: sweepspec.SweepSpec, out: Path, log_dir: Path, res: Resume, had_rows: bool):
+    """Writes what resuming changes in OUT: manifest, superseded rows (first), logs renamed, the table
+    without the superseded rows; returns the superseded file (None: none)."""
+    param_keys = [p.key for p in spec.params]
+    out.mkdir(parents=True, exist_ok=True)
+    log_dir.mkdir(exist_ok=True)
+    sweeptable.write_manifest(out, param_keys, spec.collect, spec=spec.name, base=spec.base, backend=spec.backend,
+                              sources_sha256=_numba_cache.sources_sha256())
+    moved = sweeptable.supersede(out, res.superseded) if res.superseded else None
+    for key, old, new in res.renames:
+        try:
+            os.replace(old, new)
+        except OSError:
+            res.kept[key]["log"] = str(old)  # a name that does not match the index beats a row without its log
+    if had_rows:
+        sweeptable.write_tables(out, list(res.kept.values()), param_keys)
+    return moved
+
+
 def run_sweep(spec: sweepspec.SweepSpec, out: Path, *, workers: int | None = None, scheduler: str | None = None,
               progress=None) -> dict:
     """Runs (or resumes) a sweep into ``out``; returns the summary (see ``cli_main``).
@@ -324,25 +398,37 @@ def run_sweep(spec: sweepspec.SweepSpec, out: Path, *, workers: int | None = Non
       workers: local worker processes (default: the spec's, else ``os.cpu_count()``).
       scheduler: Dask scheduler address (default: the spec's; None: local pool).
       progress: called with (rows done, rows to do) after each task.
+
+    Raises:
+      InputError: a run that does not validate, or ``out`` holding a sweep table with other
+        columns (nothing in ``out`` is changed then).
     """
     out = Path(out).resolve()  # log paths in the table (and on Dask workers) do not depend on a cwd
     t0 = time.perf_counter()
     runs = spec.runs()
     scenarios = sweepspec.validate(spec, runs)
+    runs = spec.keyed(runs, scenarios)
     t_valid = time.perf_counter() - t0
-    out.mkdir(parents=True, exist_ok=True)
+    sweeptable.check_identity(out, [p.key for p in spec.params], spec.collect)
     log_dir = out / "logs"
-    log_dir.mkdir(exist_ok=True)
     jsonl = out / "results.jsonl"
     previous = sweeptable.read_rows(jsonl)
-    finished = {k for k, r in previous.items() if r.get("final", True)}
-    todo = [(run, sc) for run, sc in zip(runs, scenarios) if run.key not in finished]
+    res = match_previous(runs, previous, log_dir)
+    todo = [(run, sc) for run, sc in zip(runs, scenarios) if run.key not in res.kept]
     scheduler = scheduler or spec.scheduler
     executed, interrupted = 0, False
-    t1 = time.perf_counter()
     n_workers = None
-    if todo:
-        ex = _Dask(scheduler) if scheduler else _Local(workers or spec.workers or sweepspec.default_workers())
+    # The executor first: a scheduler that cannot be reached leaves OUT as it was.
+    ex = (_Dask(scheduler) if scheduler else _Local(workers or spec.workers or sweepspec.default_workers())) \
+        if todo else None
+    try:
+        moved = _open_out(spec, out, log_dir, res, bool(previous))
+    except BaseException:
+        if ex is not None:
+            ex.close()
+        raise
+    t1 = time.perf_counter()
+    if ex is not None:
         _warm_up(spec, scenarios)
         n_workers = ex.workers
         tasks = plan(spec, todo, ex.workers, log_dir)
@@ -356,8 +442,11 @@ def run_sweep(spec: sweepspec.SweepSpec, out: Path, *, workers: int | None = Non
             ex.close()
     t_run = time.perf_counter() - t1
     rows = sweeptable.read_rows(jsonl)
-    keys = {run.key for run in runs}
-    table = [r for k, r in rows.items() if k in keys]
+    index = {run.key: run.index for run in runs}
+    table = [{**r, "index": index[k]} for k, r in rows.items() if k in index]
+    late = [r for k, r in rows.items() if k not in index]  # not this sweep's (OUT shared meanwhile): kept too
+    if late:
+        moved = sweeptable.supersede(out, late)
     csv_path, jsonl_path = sweeptable.write_tables(out, table, [p.key for p in spec.params])
     figures = []
     if spec.plots and table:
@@ -367,6 +456,8 @@ def run_sweep(spec: sweepspec.SweepSpec, out: Path, *, workers: int | None = Non
     counts = collections.Counter(r["status"] for r in table)
     return {"spec": spec.name, "out": str(out), "runs": len(runs), "skipped": len(runs) - len(todo),
             "executed": executed, "missing": len(runs) - len(table), "interrupted": interrupted,
+            "superseded": len(res.superseded) + len(late), "superseded_jsonl": str(moved) if moved else None,
+            "log_missing": res.log_missing,
             "status": {s: counts.get(s, 0) for s in sweeptable.STATUSES},
             "scheduler": scheduler, "workers": n_workers, "validate_time": t_valid, "run_time": t_run,
             "wall_time": time.perf_counter() - t0, "results_csv": str(csv_path), "results_jsonl": str(jsonl_path),
@@ -434,7 +525,12 @@ def default_out(spec: sweepspec.SweepSpec) -> Path:
 
 
 def cli_main(args) -> int:
-    """``harness sweep``: prints a summary (or ``--json``); exit 0 done, 1 error rows, 130 interrupted."""
+    """``harness sweep``: prints a summary (or ``--json``).
+
+    Exit 0 when every run has its row, whatever the rows' statuses (a diverged run is a result);
+    1 when a run has none or an ``error`` row; 130 interrupted; 2 (``InputError``) for bad input
+    or an ``--out`` holding another table.
+    """
     import json
 
     spec = sweepspec.load(args.spec)
@@ -459,6 +555,11 @@ def cli_main(args) -> int:
         print(f"  results {summary['results_csv']}, {summary['results_jsonl']}")
         if summary["figures"]:
             print(f"  figures {Path(summary['figures'][0]).parent}/ ({len(summary['figures'])})")
+        if summary["log_missing"]:
+            print(f"  run again: {summary['log_missing']} finished runs whose log was missing")
+        if summary["superseded"]:
+            print(f"  {summary['superseded']} rows of an earlier configuration (scenario, [set], values or "
+                  f"harness sources changed) moved to {summary['superseded_jsonl']}")
         if summary["interrupted"]:
             print("  interrupted: rerun the same command to finish the remaining runs")
     if summary["interrupted"]:

@@ -22,8 +22,17 @@ A sweep file is TOML::
 the varied parameters in file order, the last varying fastest. A range with integer ``start``
 and ``stop`` and a whole spacing gives integers; random samples with integer ``low`` and
 ``high`` are integers in [low, high] (for seeds); ``log = true`` spaces or samples the
-logarithm (and plots use log axes). Every run is keyed by a hash of its resolved overrides
-(``Run.key``), which is what a resumed sweep matches finished rows by.
+logarithm (and plots use log axes).
+
+Every run is keyed (``Run.key``, ``run_key``) by a hash of what its result depends on: its
+fully resolved scenario (``Scenario.config``: the base file as it reads now, ``[set]``, the
+varied values, duration and log rate, every default filled in), the backend, and the hash of
+the harness's sources (``harness._numba_cache.sources_sha256``: the same files, Python and
+the models' MJCF, that key numba's cache). A resumed sweep reuses a finished row only under the same key, so an edit of
+the base scenario file, of a default, or of the code reruns the run instead of reporting the
+old result as done. Not the git commit: uncommitted edits change results too, and a commit
+that touches no source does not. Batch size and threads are not in it: batched and one-by-one
+runs are bit-identical.
 
 Errors (unknown keys with the nearest valid one suggested, empty grids, bad values) are
 ``InputError`` naming the key; ``validate`` resolves every run's scenario before any runs.
@@ -43,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from harness import runner, scenario
+from harness import _numba_cache, runner, scenario
 from harness.errors import HarnessError, InputError
 
 TOP_KEYS = ("base", "backend", "duration", "log_rate_hz", "scheduler", "workers", "batch_size", "batch_threads",
@@ -60,6 +69,8 @@ DEFAULT_COLLECT = ("max_abs_error", "final_abs_error", "peak_abs_u", "control_en
 DEFAULT_BATCH = 256
 """Simulations per ``mujoco.batch`` (engine backend): Python's per-batch-step cost (~15 µs)
 is then ~2 % of a batch step of the arm (256 × ~2.5 µs)."""
+KEY_FORMAT = 2
+"""What ``run_key`` hashes (1: the spec's own text, before the key covered the resolved scenario)."""
 MANAGED = {"simulation.duration": "duration", "logging.rate_hz": "log_rate_hz", "logging.enabled": None}
 """Scenario keys the sweep itself sets (every run logs; duration and log rate have their own keys)."""
 
@@ -86,8 +97,10 @@ class Run:
     """Position in the product (file order, last parameter fastest)."""
     values: dict
     """Varied key -> value."""
-    key: str
-    """Stable hash of the run's resolved overrides (resume matches rows by it)."""
+    key: str | None = None
+    """Hash of the run's resolved scenario, backend and the harness's sources (``SweepSpec.run_key``):
+    a resumed sweep reuses a row only under the same key. None from ``SweepSpec.runs`` (the key
+    needs the resolved scenario); ``SweepSpec.keyed`` sets it."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,19 +130,35 @@ class SweepSpec:
     plots: bool
 
     def runs(self) -> list[Run]:
-        """Every point of the product, in order."""
+        """Every point of the product, in order (not keyed yet: see ``keyed``)."""
         keys = [p.key for p in self.params]
-        out = []
-        for i, combo in enumerate(itertools.product(*(p.values for p in self.params))):
-            values = dict(zip(keys, combo))
-            out.append(Run(i, values, self.run_key(values)))
-        return out
+        return [Run(i, dict(zip(keys, combo)))
+                for i, combo in enumerate(itertools.product(*(p.values for p in self.params)))]
 
-    def run_key(self, values: dict) -> str:
-        """Hash of everything that defines a run: base, backend, duration, log rate, fixed and varied keys."""
-        ident = {"base": self.base, "backend": self.backend, "duration": self.duration,
-                 "log_rate_hz": self.log_rate_hz, "set": self.fixed, "values": values}
+    def run_key(self, sc: scenario.Scenario) -> str:
+        """Hash of what a run's result depends on: its resolved scenario, the backend and the
+        harness's sources (see the module docstring for why these and not the spec's text)."""
+        ident = {"key_format": KEY_FORMAT, "scenario": sc.config, "backend": self.backend,
+                 "sources": _numba_cache.sources_sha256()}
         return hashlib.sha256(json.dumps(ident, sort_keys=True, default=repr).encode()).hexdigest()[:16]
+
+    def keyed(self, runs: list[Run], scenarios: list) -> list[Run]:
+        """The runs with their keys, from their resolved scenarios (``validate``'s result).
+
+        Raises:
+          InputError: two runs that resolve to the same scenario (one row per key: one would be lost).
+        """
+        out, seen = [], {}
+        for run, sc in zip(runs, scenarios, strict=True):
+            run = dataclasses.replace(run, key=self.run_key(sc))
+            if run.key in seen:
+                first = seen[run.key]
+                shown = "; ".join(", ".join(f"{k}={v!r}" for k, v in r.values.items()) for r in (first, run))
+                raise InputError(f"sweep runs {first.index} and {run.index} resolve to the same scenario ({shown}): "
+                                 "each run must be distinct")
+            seen[run.key] = run
+            out.append(run)
+        return out
 
     def overrides(self, run: Run) -> list[str]:
         """The run's ``--set`` list: logging on, the log rate, ``[set]``, then the varied values."""

@@ -94,6 +94,7 @@ def test_resume_runs_only_what_is_missing(local_run, tmp_path):
     s, out, _ = local_run
     res = tmp_path / "resume"
     res.mkdir()
+    (res / sweeptable.MANIFEST).write_bytes((out / sweeptable.MANIFEST).read_bytes())  # the same table
     lines = open(out / "results.jsonl").read().splitlines()
     interrupted = dict(json.loads(lines[3]), status="interrupted", final=False)
     # three finished rows, one interrupted (run again), and a line torn by a kill

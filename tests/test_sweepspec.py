@@ -1,6 +1,7 @@
 """Sweep files: grids, ranges, seeded samples, the run set, and errors that name the key."""
 
 import math
+import os
 
 import pytest
 
@@ -22,7 +23,7 @@ def test_grid_range_and_random_values_and_the_product(tmp_path):
 [params]
 "controller.epsilon" = {start = 1e-3, stop = 1e-1, num = 3, log = true}
 "simulation.timestep" = [5e-6, 1e-5]
-"simulation.seed" = {random = {low = 0, high = 1000, num = 2, seed = 4}}
+"disturbance.seed" = {random = {low = 0, high = 1000, num = 2, seed = 4}}
 "disturbance.amplitude" = {start = 0.0, stop = 1.0, num = 3}
 """, tmp_path)
     eps, h, seed, amp = s.params
@@ -34,24 +35,65 @@ def test_grid_range_and_random_values_and_the_product(tmp_path):
     runs = s.runs()
     assert len(runs) == 3 * 2 * 2 * 3
     assert runs[1].values == {"controller.epsilon": eps.values[0], "simulation.timestep": 5e-6,
-                              "simulation.seed": seed.values[0], "disturbance.amplitude": 0.5}  # last fastest
-    assert len({r.key for r in runs}) == len(runs)
+                              "disturbance.seed": seed.values[0], "disturbance.amplitude": 0.5}  # last fastest
+    assert {r.key for r in runs} == {None}  # keyed once resolved
+    keys = run_keys(s)
+    assert len(set(keys)) == len(runs)
     # Same file, same samples and keys (seeded); a changed fixed setting changes every key.
-    assert [r.key for r in spec(open(tmp_path / "s.toml").read(), tmp_path, "t.toml").runs()] == [r.key for r in runs]
+    assert run_keys(spec(open(tmp_path / "s.toml").read(), tmp_path, "t.toml")) == keys
     other = spec(open(tmp_path / "s.toml").read().replace("duration = 0.01", "duration = 0.02"), tmp_path, "u.toml")
-    assert not {r.key for r in other.runs()} & {r.key for r in runs}
+    assert not set(run_keys(other)) & set(keys)
+
+
+def run_keys(s):
+    runs = s.runs()
+    return [r.key for r in s.keyed(runs, sweepspec.validate(s, runs))]
+
+
+def test_the_key_covers_the_resolved_scenario_backend_and_sources(tmp_path, monkeypatch):
+    """Not the spec's text: the base file as it reads now, the backend and the harness's sources."""
+    from harness import _numba_cache
+
+    base = tmp_path / "base.toml"
+    base.write_text(open(scenario.registered()["arm-nfctsm"]).read())
+    text = 'base = "base.toml"\nduration = 0.01\n[params]\n"controller.epsilon" = [0.002, 0.05]\n'
+    keys = run_keys(spec(text, tmp_path))
+    assert run_keys(spec(text, tmp_path)) == keys
+    base.write_text(base.read_text().replace("k1 = 2.0", "k1 = 2.5"))  # the spec is the same file
+    edited = run_keys(spec(text, tmp_path))
+    assert not set(edited) & set(keys)
+    assert not set(run_keys(spec('backend = "analytic"\n' + text, tmp_path))) & set(edited)
+    monkeypatch.setattr(_numba_cache, "sources_sha256", lambda: "0" * 64)
+    assert not set(run_keys(spec(text, tmp_path))) & set(edited)
+
+
+def test_the_sources_hash_is_what_keys_numba_s_cache(monkeypatch):
+    from harness import _numba_cache
+
+    monkeypatch.setattr(_numba_cache, "sources_sha256", lambda: "ab" * 32)
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
+    _numba_cache._configure()
+    assert os.environ["NUMBA_CACHE_DIR"].endswith("ab" * 8)
+
+
+def test_runs_that_resolve_to_the_same_scenario_are_an_error(tmp_path):
+    s = spec(BASE + '[params]\n"controller.epsilon" = [0.002, 0.05]\n', tmp_path)
+    runs = s.runs()
+    sc = sweepspec.validate(s, runs)[0]
+    with pytest.raises(InputError, match=r"sweep runs 0 and 1 resolve to the same scenario"):
+        s.keyed(runs, [sc, sc])
 
 
 def test_dotted_toml_tables_and_integer_ranges(tmp_path):
     s = spec(BASE + """
 [params.controller]
 epsilon = [0.01, 0.02]
-[params."simulation.seed"]
+[params."disturbance.seed"]
 start = 0
 stop = 6
 num = 4
 """, tmp_path)
-    assert [p.key for p in s.params] == ["controller.epsilon", "simulation.seed"]
+    assert [p.key for p in s.params] == ["controller.epsilon", "disturbance.seed"]
     assert s.params[1].values == (0, 2, 4, 6)
 
 
