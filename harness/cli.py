@@ -1,6 +1,7 @@
 """Command-line interface: ``harness <command>`` (also ``python -m harness``).
 
-Exit codes: 0 success, 1 a check failed or a run diverged, 2 bad input, 130 interrupted.
+Exit codes: 0 success, 1 a check failed or a run diverged, 2 bad input, 130 interrupted
+(SIGINT), 143 terminated (SIGTERM).
 Bad input is reported in one line on stderr, never as a traceback.
 """
 
@@ -11,10 +12,9 @@ import contextlib
 import json
 import math
 import os
-import signal
 import sys
-import threading
 
+from harness import signals
 from harness.errors import HarnessError, InputError, OutputError
 
 
@@ -366,7 +366,7 @@ def cmd_run(args) -> int:
         print(json.dumps(result.to_json(), indent=2, default=_json_default))
     else:
         print(_format_run(result))
-    return {"completed": 0, "diverged": 1, "boundary": 1, "interrupted": 130}[result.status]
+    return {"completed": 0, "diverged": 1, "boundary": 1, "interrupted": signals.exit_code()}[result.status]
 
 
 def _format_run(r) -> str:
@@ -479,37 +479,10 @@ def _fmt2(x):
     return "-" if x is None else f"{x:.2f}"
 
 
-@contextlib.contextmanager
-def _noting_sigint():
-    """Python's SIGINT behaviour (KeyboardInterrupt), noting that the signal came; yields the notes.
-
-    A KeyboardInterrupt raised inside an extension module's initialization comes out as another
-    exception: pybind11 turns it into ``ImportError: initialization failed``, which a Ctrl-C in
-    the first second of ``harness run`` (its lazy ``import mujoco``) produced as a 30-line
-    traceback and exit 1, the code of a failed check (4 of 30 signals at random start-up times,
-    and the reliability campaign's signals row). Only where SIGINT still has Python's default
-    handler, in the main thread; restored after, for in-process callers.
-    """
-    seen: list[int] = []
-    if threading.current_thread() is not threading.main_thread() or \
-            signal.getsignal(signal.SIGINT) is not signal.default_int_handler:
-        yield seen
-        return
-
-    def handler(signum, frame):
-        seen.append(signum)
-        signal.default_int_handler(signum, frame)
-
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield seen
-    finally:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-
-
 def _interrupted() -> int:
-    print("harness: interrupted", file=sys.stderr)
-    return 130
+    code = signals.exit_code()
+    print(f"harness: interrupted ({'SIGTERM' if code == 143 else 'SIGINT'})", file=sys.stderr)
+    return code
 
 
 class _CheckedStdout:
@@ -558,7 +531,9 @@ def _checked_stdout():
 
 
 def main(argv=None) -> int:
-    with _noting_sigint() as sigint:
+    """Runs one command; SIGINT and SIGTERM are interrupts (``harness.signals``): 130 or 143."""
+    mark = signals.mark()
+    with signals.raising():
         parser = build_parser()
         args = parser.parse_args(argv)
         try:
@@ -567,7 +542,10 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:
             return _interrupted()
         except Exception as exc:
-            if sigint:  # what a Ctrl-C became on its way out (see _noting_sigint): still an interrupt
+            # A KeyboardInterrupt raised inside an extension module's initialization comes out
+            # as another exception (pybind11: ``ImportError: initialization failed``; a Ctrl-C
+            # during harness run's lazy ``import mujoco``): still an interrupt.
+            if signals.received_since(mark):
                 return _interrupted()
             if isinstance(exc, HarnessError):
                 print(f"harness: error: {exc}", file=sys.stderr)

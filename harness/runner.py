@@ -36,7 +36,7 @@ from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
 from harness import capi
 from harness import closedloop as cl
-from harness import runlog
+from harness import runlog, signals
 from harness import engine_backend as eb
 from harness import ode_backend as ob
 from harness.layout import Layout
@@ -98,7 +98,7 @@ class Interrupt:
         return self
 
     def _handle(self, signum, _frame):
-        self.flag = signal.Signals(signum).name
+        self.flag = signals.note(signum)
 
     def __exit__(self, *exc):
         for sig, old in self._old.items():

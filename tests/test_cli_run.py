@@ -109,7 +109,7 @@ def test_ctrl_c_that_became_another_exception_exits_130(monkeypatch, capsys):
 
     monkeypatch.setattr(cli, "cmd_list", _import_interrupted_by_ctrl_c)
     assert cli.main(["list"]) == 130
-    assert capsys.readouterr().err == "harness: interrupted\n"
+    assert capsys.readouterr().err == "harness: interrupted (SIGINT)\n"
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
     monkeypatch.setattr(cli, "cmd_list", _plain_import_error)
     with pytest.raises(ImportError):

@@ -198,7 +198,8 @@ def test_sigint_and_sigterm_close_the_log(tmp_path, sig):
     assert data.metadata["run"]["message_counts"] == data.message_counts
 
 
-def test_interrupted_cli_run_exits_130(tmp_path):
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_interrupted_cli_run_exits_130_or_143(tmp_path, sig, code):
     # A 60 s horizon (over 10 s of stepping) so the signal lands inside the run however fast
     # the engine is: a 10 s run once finished before a fixed 4 s sleep did.
     proc = subprocess.Popen([sys.executable, "-m", "harness", "run", "arm-nfctsm", "--duration", "60", "--out",
@@ -208,10 +209,21 @@ def test_interrupted_cli_run_exits_130(tmp_path):
     while not list(tmp_path.glob("*.mcap.partial")) and time.monotonic() < deadline and proc.poll() is None:
         time.sleep(0.02)
     time.sleep(0.5)  # some steps into the run
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(sig)
     out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
+    assert proc.returncode == code, err
     assert json.loads(out)["status"] == "interrupted"
+    assert err.strip().splitlines()[-1:] == [] or "Traceback" not in err
+
+
+def test_sigterm_to_a_command_without_its_own_handler_exits_143(tmp_path):
+    """validate has no handler of its own: SIGTERM used to end it at once (exit -15)."""
+    proc = subprocess.Popen([sys.executable, "-m", "harness", "validate", "--samples", "1000000"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4)  # inside the sampling or the checks
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143 and err.strip().splitlines() == ["harness: interrupted (SIGTERM)"], err
 
 
 def test_failed_run_still_leaves_a_readable_log(tmp_path):

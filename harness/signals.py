@@ -1,0 +1,79 @@
+"""Stop signals: SIGINT (Ctrl-C) and SIGTERM (what ``timeout`` and batch schedulers send) mean
+the same thing to every command: stop, keep what is finished, and exit 130 or 143.
+
+Every handler the harness installs (the CLI's, the runner's ``Interrupt``, a sweep's) notes
+the signal here, so the exit code says which one came whatever caught it:
+
+- :func:`note` records a received stop signal; :func:`exit_code` maps the latest to 130
+  (SIGINT) or 143 (SIGTERM); :func:`received_since` tells a caller whether one came during
+  its own call.
+- :func:`raising` installs, for both signals, a handler that notes the signal and raises
+  ``KeyboardInterrupt``: Python's own SIGINT behaviour, extended to SIGTERM (whose default
+  would end the process at once: no log finished, no child stopped, no row kept).
+- :func:`forward` passes a stop signal on to worker processes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import threading
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
+"""128 + the signal number, the shell's convention for a process ended by that signal."""
+
+_received: list[str] = []
+
+
+def note(signum: int) -> str:
+    """Records a stop signal; returns its name (``"SIGINT"``, ``"SIGTERM"``)."""
+    name = signal.Signals(signum).name
+    _received.append(name)
+    return name
+
+
+def received_since(mark: int) -> list[str]:
+    """The stop signals noted after ``mark`` (a ``len(...)`` taken with :func:`mark`)."""
+    return _received[mark:]
+
+
+def mark() -> int:
+    return len(_received)
+
+
+def exit_code(default: str = "SIGINT") -> int:
+    """130 or 143 for the latest stop signal noted (``default`` when none was)."""
+    return EXIT_CODES[_received[-1] if _received else default]
+
+
+@contextlib.contextmanager
+def raising():
+    """Within: SIGINT and SIGTERM note themselves and raise KeyboardInterrupt (main thread only;
+    a signal whose handler someone else set is left alone). Restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    defaults = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+    old = {}
+
+    def handler(signum, _frame):
+        note(signum)
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    for sig in STOP_SIGNALS:
+        if signal.getsignal(sig) is defaults[sig]:
+            old[sig] = signal.signal(sig, handler)
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+def forward(pids, signum: int = signal.SIGINT) -> None:
+    """Sends ``signum`` to each process id (those gone already are skipped)."""
+    for pid in pids:
+        with contextlib.suppress(OSError, TypeError):
+            os.kill(pid, signum)
