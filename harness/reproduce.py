@@ -20,6 +20,7 @@ bisection on a 0.5 s horizon (stated in the report).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -30,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import claims
+from harness import claims, signals
 
 BACKENDS = ("analytic", "engine-ode", "engine")
 CASES = ("nominal", "disturbed")
@@ -132,6 +133,24 @@ def _accuracy_job() -> dict:
     return {name: accuracy.study(load_plant(name)).to_json() for name in ("two_link_arm", "mass_on_car")}
 
 
+@contextlib.contextmanager
+def _stopping_on_interrupt(pool):
+    """On an interrupt (SIGINT or SIGTERM, a KeyboardInterrupt here): cancel the runs not
+    started, pass the signal to the workers (runs in flight stop at their next block with
+    finished logs; later ones start stopped) and wait for them; a second interrupt ends them."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        signals.forward([p.pid for p in workers], signals.last())
+        try:
+            pool.shutdown(wait=True, cancel_futures=True)
+        except KeyboardInterrupt:
+            for p in workers:
+                p.terminate()
+        raise
+
+
 def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, progress=None) -> dict:
     """Runs everything; returns the report data (also written as report.json)."""
     out_dir = Path(out_dir)
@@ -142,7 +161,8 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     workers = workers or min(2, os.cpu_count() or 1)
     t0 = time.perf_counter()
     results, periods_out, acc = [], [], None
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=signals.stop_workers_on_signal) as pool, \
+            _stopping_on_interrupt(pool):
         futs = {}
         # Longest jobs first so the two workers finish together.
         order = sorted(specs, key=lambda s: (s.backend != "engine", "nfctsm" not in s.scenario))

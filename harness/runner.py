@@ -86,7 +86,7 @@ class Interrupt:
     """Turns SIGINT/SIGTERM into a flag the runner checks between blocks."""
 
     def __init__(self):
-        self.flag = None
+        self.flag = signals.latched()  # a pool worker told to stop: this run starts stopped
         self._old = {}
 
     def __enter__(self):

@@ -10,7 +10,9 @@ the signal here, so the exit code says which one came whatever caught it:
 - :func:`raising` installs, for both signals, a handler that notes the signal and raises
   ``KeyboardInterrupt``: Python's own SIGINT behaviour, extended to SIGTERM (whose default
   would end the process at once: no log finished, no child stopped, no row kept).
-- :func:`forward` passes a stop signal on to worker processes.
+- :func:`forward` passes a stop signal on to worker processes; :func:`stop_workers_on_signal`
+  is a worker's initializer: a stop signal is noted, and every run that starts after it in
+  that process starts stopped (:func:`latched`), so a worker told to stop starts nothing new.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 """128 + the signal number, the shell's convention for a process ended by that signal."""
 
 _received: list[str] = []
+_latch = False
 
 
 def note(signum: int) -> str:
@@ -70,6 +73,25 @@ def raising():
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
+
+
+def last() -> int:
+    """The latest stop signal noted, as a number (SIGINT when none was)."""
+    return signal.Signals[_received[-1]] if _received else signal.SIGINT
+
+
+def stop_workers_on_signal() -> None:
+    """A pool worker's initializer: SIGINT and SIGTERM are noted (a run in flight sees them
+    through its own handler, ``runner.Interrupt``) and latch: later runs start stopped."""
+    global _latch
+    _latch = True
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, lambda signum, _frame: note(signum))
+
+
+def latched() -> str | None:
+    """In a worker (``stop_workers_on_signal``) that got a stop signal: its name; else None."""
+    return _received[0] if _latch and _received else None
 
 
 def forward(pids, signum: int = signal.SIGINT) -> None:

@@ -74,3 +74,32 @@ def test_periods_and_agreement(quick):
     # engine-ode and analytic differ only by the plant's dynamics (agree to rounding) and the
     # solver's step choices: far below the tracking errors the claims compare.
     assert rows[("p2-blr2018", "nominal")]["engine-ode"]["max_abs_e_diff"] < 1e-4
+
+
+def test_sigterm_stops_the_workers_finishes_the_logs_and_exits_143(tmp_path):
+    """What timeout and batch schedulers send: before, the workers ran on (a forked pool waits
+    for every queued run), and the parent died without a word."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from conftest import ROOT
+    from harness.mcaplog import read_log
+
+    out = tmp_path / "rq"
+    proc = subprocess.Popen([sys.executable, "-m", "harness", "reproduce", "--quick", "--out", str(out)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None and len(list(out.glob("logs/*.mcap"))) < 1:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143 and err.strip().splitlines() == ["harness: interrupted (SIGTERM)"], err
+    time.sleep(0.5)
+    with pytest.raises(ProcessLookupError):  # nothing of the command's process group is left
+        os.killpg(proc.pid, 0)
+    assert not list(out.glob("logs/*.partial"))
+    statuses = {read_log(p).metadata["run"]["status"] for p in out.glob("logs/*.mcap")}
+    assert statuses <= {"completed", "diverged", "boundary", "interrupted"}

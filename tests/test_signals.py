@@ -1,0 +1,35 @@
+"""harness.signals: which stop signal came, its exit code, and a worker that starts nothing after one."""
+
+import signal
+import subprocess
+import sys
+
+from conftest import ROOT
+from harness import signals
+
+WORKER = """
+import os, signal
+from harness import runner, scenario, signals
+signals.stop_workers_on_signal()
+sc = scenario.load("arm-computed-torque", duration=0.5)
+assert runner.run(sc, "engine").status == "completed"       # no signal yet: runs as usual
+os.kill(os.getpid(), signal.SIGTERM)                           # noted, not fatal
+r = runner.run(sc, "engine")
+print(r.status, r.message.split()[0], r.t_end < 0.5)
+"""
+
+
+def test_exit_codes_follow_the_latest_signal():
+    mark = signals.mark()
+    assert signals.EXIT_CODES == {"SIGINT": 130, "SIGTERM": 143}
+    signals.note(signal.SIGTERM)
+    assert signals.exit_code() == 143 and signals.received_since(mark) == ["SIGTERM"]
+    signals.note(signal.SIGINT)
+    assert signals.exit_code() == 130 and signals.last() == signal.SIGINT
+    assert signals.latched() is None  # not a worker: runs in this process do not start stopped
+
+
+def test_a_worker_told_to_stop_starts_its_next_run_stopped():
+    proc = subprocess.run([sys.executable, "-c", WORKER], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["interrupted", "SIGTERM", "True"]
