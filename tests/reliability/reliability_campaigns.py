@@ -27,10 +27,14 @@ prints one figure per row (and writes ``results.json`` under ``--out``). Rows:
   memory          a 1e6-step engine run: RSS growth (logging off / on)
   many-runs       1000 runs in one process: open files and RSS growth
   big-log         a 1 GB log: harness replay prints its summary in under a second
+  bad-files, bad-outputs, bad-metadata
+                  inputs and outputs that once gave tracebacks (rows_bad_io.py): unreadable
+                  scenario/sweep files, unusable --out folders, logs with odd metadata
   recover-outputs, salvage-holes, verify-tamper
-                  data loss and verification (rows_data_loss.py): recover never replaces or
-                  deletes what it did not write; a salvage reports every hole; a tampered log
-                  never verifies
+  horizons, max-period-horizon
+                  data loss and silently wrong results (rows_data_loss.py): recover never
+                  replaces or deletes what it did not write; a salvage reports every hole; a
+                  tampered log never verifies; the engine's horizon and the period bisection
 
 Figures come from the machine this runs on (the noisy 2-core development VM for the numbers
 in docs/reliability.md).
@@ -62,6 +66,7 @@ os.environ.setdefault("MUJOCO_GL", "disable")
 import numpy as np  # noqa: E402
 
 import reliability_lib as rl  # noqa: E402
+import rows_bad_io as bad_io  # noqa: E402
 import rows_data_loss as data_loss  # noqa: E402
 
 ROOT = rl.ROOT
@@ -1182,9 +1187,14 @@ ROWS = {
     "memory": lambda w, q: row_memory(w, 200_000 if q else 1_000_000),
     "many-runs": lambda w, q: row_many_runs(w, 100 if q else 1000),
     "big-log": lambda w, q: row_big_log(w, 50 if q else 1024),
+    "bad-files": lambda w, q: bad_io.row_bad_files(w, 100 if q else 1000),
+    "bad-outputs": lambda w, q: bad_io.row_bad_outputs(w, 20 if q else 100),
+    "bad-metadata": lambda w, q: bad_io.row_bad_metadata(w, 20 if q else 200),
     "recover-outputs": lambda w, q: data_loss.row_recover_outputs(w, 100 if q else 1000),
     "salvage-holes": lambda w, q: data_loss.row_salvage_holes(w, 50 if q else 500),
     "verify-tamper": lambda w, q: data_loss.row_verify_tamper(w, 2 if q else 10),
+    "horizons": lambda w, q: data_loss.row_horizons(w, 100 if q else 1000),
+    "max-period-horizon": lambda w, q: data_loss.row_max_period_horizon(w, 10 if q else 100),
 }
 
 

@@ -11,6 +11,10 @@ Each row generates seeded inputs of its class, not only the examples the issue n
                    one, no gap holds a kept message, counts and status match what was lost
   verify-tamper    a real run log tampered 14 ways (tests/tamper.py) at random, recorded
                    with the same or other versions: every one FAILs; untouched copies PASS
+  horizons         random timesteps, control periods and durations: the engine stops at the
+                   last whole step not past the duration, and says so when it is short of it
+  max-period-horizon  random horizons and period bounds: a horizon shorter than the upper
+                   bound is refused before any probe; otherwise no probe runs zero steps
 """
 
 from __future__ import annotations
@@ -311,3 +315,90 @@ def row_verify_tamper(workdir: Path, per_kind: int = 4, seed: int = 0) -> dict:
               f"positive controls (same / other versions) {'PASS' if all(controls) else 'FAIL'} "
               f"({time.perf_counter() - t0:.0f} s)")
     return _result("verify-tamper", not failures and all(controls), figure, failures=failures, controls=controls)
+
+
+# --- horizons ---------------------------------------------------------------------------------
+
+def row_horizons(workdir: Path, n: int = 200, seed: int = 0) -> dict:
+    """Seeded (timestep, control period, duration) triples, durations both whole multiples of
+    the timestep (computed as m * h, so often not exact in binary) and arbitrary: the engine
+    runs exactly floor(duration / h) steps (forgiving the division's rounding), ends at
+    t_end = steps * h, never past the duration and less than a step short of it, and carries
+    a note exactly when the duration is not a whole number of steps."""
+    import dataclasses
+    import math
+
+    from harness import runner, scenario
+
+    base = scenario.load("arm-computed-torque", ["logging.enabled=false"], 0.01)
+    rng = random.Random(seed)
+    failures, noted = [], 0
+    t0 = time.perf_counter()
+    for i in range(n):
+        h = rng.choice([1e-4, 2e-4, 2.5e-4, 5e-4, 1e-3, 2e-3])
+        k = rng.choice([1, 2, 3, 5])
+        m = rng.randrange(1, 120)
+        whole = rng.random() < 0.4
+        duration = m * h if whole else rng.uniform(h, 120 * h)
+        sc = dataclasses.replace(base, timestep=h, control_period=k * h, duration=duration)
+        r = runner.run(sc, "engine")
+        ratio = duration / h
+        expect = math.floor(ratio + 1e-9 * ratio)
+        has_note = bool(r.notes)
+        noted += has_note
+        ok = (r.status == "completed" and r.steps == expect and r.t_end == expect * h
+              and r.t_end <= duration * (1 + 1e-12) and duration - r.t_end < h
+              and has_note == (abs(ratio - round(ratio)) > 1e-9 * ratio))
+        if not ok:
+            failures.append({"h": h, "K": k, "duration": duration, "steps": r.steps, "expect": expect,
+                             "t_end": r.t_end, "notes": r.notes, "status": r.status})
+    figure = (f"{n} engine runs (seed {seed}; timesteps 0.1-2 ms, control every 1-5 steps, durations up to 120 "
+              f"steps, 4 in 10 whole multiples computed as m*h): {n - len(failures)} ran floor(duration/h) steps "
+              f"and ended at that step, never past the duration; {noted} carried the note (exactly the non-whole "
+              f"ones) ({time.perf_counter() - t0:.0f} s)")
+    return _result("horizons", not failures, figure, failures=failures)
+
+
+def row_max_period_horizon(workdir: Path, n: int = 30, seed: int = 0) -> dict:
+    """Seeded horizons and period bounds for ``find_max_period``: a horizon shorter than the
+    upper bound is an InputError before any probe; otherwise every probe ran at least one
+    control period (probes are recorded by wrapping ``runner.run``)."""
+    import dataclasses
+
+    from harness import periods, runner, scenario
+    from harness.errors import InputError
+
+    base = scenario.load("arm-computed-torque", ["logging.enabled=false"], 0.01)
+    rng = random.Random(seed)
+    failures, refused = [], 0
+    real_run = runner.run
+    t0 = time.perf_counter()
+    for i in range(n):
+        duration = 10 ** rng.uniform(-4, -1.5)
+        low = 10 ** rng.uniform(-6, -4.5)
+        high = 10 ** rng.uniform(-4.2, -1.8)
+        sc = dataclasses.replace(base, duration=duration)
+        probes = []
+
+        def recording(probe, backend="engine", **kw):
+            r = real_run(probe, backend, **kw)
+            probes.append((probe.timestep, r.steps, r.status))
+            return r
+
+        periods.runner.run = recording
+        try:
+            res = periods.find_max_period(sc, low, high)
+        except InputError as e:
+            ok = duration < high and not probes and "horizon" in str(e)
+            refused += 1
+        else:
+            ok = duration >= high and all(steps >= 1 for _, steps, _ in probes)
+            ok &= res["max_stable_period"] is None or res["max_stable_period"] <= duration
+        finally:
+            periods.runner.run = real_run
+        if not ok:
+            failures.append({"duration": duration, "low": low, "high": high, "probes": probes[:5]})
+    figure = (f"{n} bisections (seed {seed}; horizons 0.1-30 ms, bounds 1 us-16 ms): {refused} refused before any "
+              f"probe (horizon shorter than the upper bound), {n - refused - len(failures)} with every probe running "
+              f"at least one period; {len(failures)} wrong ({time.perf_counter() - t0:.0f} s)")
+    return _result("max-period-horizon", not failures, figure, failures=failures)

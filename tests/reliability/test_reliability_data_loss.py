@@ -21,3 +21,13 @@ def test_salvage_holes_sample(tmp_path):
 def test_verify_tamper_sample(tmp_path):
     res = R.row_verify_tamper(tmp_path, per_kind=2, seed=1)  # 2: one of each with other versions
     assert res["ok"], (res["failures"][:3], res["controls"])
+
+
+def test_horizons_sample(tmp_path):
+    res = R.row_horizons(tmp_path, n=40, seed=1)
+    assert res["ok"], res["failures"][:3]
+
+
+def test_max_period_horizon_sample(tmp_path):
+    res = R.row_max_period_horizon(tmp_path, n=8, seed=1)
+    assert res["ok"], res["failures"][:3]
