@@ -17,6 +17,8 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import sys
+import tempfile
 from pathlib import Path
 
 _ROOT = Path(__file__).resolve().parents[1]
@@ -43,12 +45,33 @@ def sources_sha256() -> str:
     return h.hexdigest()
 
 
+def _writable(path: Path) -> str | None:
+    """None if ``path`` is (or could be made) a folder numba can write into; else why not."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as e:
+        return e.strerror or str(e)
+    return None
+
+
 def _configure() -> None:
     sources_sha256()  # now, at the first import: the code this process runs
-    if "NUMBA_CACHE_DIR" in os.environ:
-        return
-    base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "el-harness" / "numba"
-    os.environ["NUMBA_CACHE_DIR"] = str(base / sources_sha256()[:16])
+    chosen = os.environ.get("NUMBA_CACHE_DIR")
+    if chosen is None:
+        base = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "el-harness" / "numba"
+        chosen = str(base / sources_sha256()[:16])
+    why = _writable(Path(chosen))
+    if why is not None:
+        # numba would fail at the first cached kernel ("no locator available"), a traceback
+        # from deep inside the import; a private temporary folder keeps the harness working.
+        fallback = Path(tempfile.gettempdir()) / f"el-harness-numba-{os.getuid()}" / sources_sha256()[:16]
+        _writable(fallback)  # made now; if even that fails, numba's own error is all that is left
+        sys.stderr.write(f"harness: note: numba's cache folder {chosen} is not writable ({why}); compiling into "
+                         f"{fallback} instead (set XDG_CACHE_HOME or NUMBA_CACHE_DIR to choose)\n")
+        chosen = str(fallback)
+    os.environ["NUMBA_CACHE_DIR"] = chosen  # also for worker processes, which inherit it
 
 
 _configure()
