@@ -16,6 +16,28 @@ import numpy as np
 from harness.mcaplog import LogData, RunLogWriter, read_log
 
 LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARNING", 4: "ERROR", 5: "FATAL"}
+DT = 1e-3
+
+
+def synthetic_log(path: Path, topics: dict, n: int, block: int, run_record: bool = True) -> Path:
+    """A finished log of ``topics`` ({topic: {field: width}}): n rows each at 1 kHz, a flush (a
+    chunk) every ``block`` rows, two events, and a run record with its counts."""
+    t_all = np.arange(n) * DT
+    with RunLogWriter(path, flush_interval=block * DT) as w:
+        for topic, f in topics.items():
+            w.add_channel(topic, f)
+        w.metadata("scenario", {"name": "synthetic"})
+        w.event(0.0, "INFO", "runner", "start")
+        for a in range(0, n, block):
+            t = t_all[a:a + block]
+            for topic, f in topics.items():
+                w.write(topic, t, **{k: np.stack([np.sin(t * (j + 1))] * wd, axis=1)
+                                     for j, (k, wd) in enumerate(f.items())})
+        w.event(t_all[-1], "INFO", "runner", "end")
+        if run_record:
+            w.metadata("run", {"status": "completed", "t_end": float(t_all[-1]),
+                               "message_counts": {"/events": 2, **{t: n for t in topics}}})
+    return path
 
 
 def write(data: LogData, dst: Path) -> Path:

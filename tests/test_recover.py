@@ -9,11 +9,12 @@ import pytest
 from mcap.opcode import Opcode
 
 import harness.safeout as safeout
+import tamper
 from conftest import run_cli
 from harness import replay
 from harness.errors import InputError
 from harness.logformat import iter_records
-from harness.mcaplog import RunLogWriter, read_log, recover
+from harness.mcaplog import read_log, recover
 
 DT = 1e-3
 TOPICS = {"/state": {"q": 2}, "/control": {"u": 2}}
@@ -21,21 +22,7 @@ TOPICS = {"/state": {"q": 2}, "/control": {"u": 2}}
 
 def write_log(path, n=600, block=20, run_record=True):
     """A finished log, 1 kHz, a flush (so a chunk) every 20 ms; a run record with its counts."""
-    t_all = np.arange(n) * DT
-    with RunLogWriter(path, flush_interval=block * DT) as w:
-        for topic, f in TOPICS.items():
-            w.add_channel(topic, f)
-        w.metadata("scenario", {"name": "x"})
-        w.event(0.0, "INFO", "runner", "start")
-        for a in range(0, n, block):
-            t = t_all[a:a + block]
-            for topic in TOPICS:
-                w.write(topic, t, **{k: np.stack([np.sin(t), np.cos(t)], axis=1) for k in TOPICS[topic]})
-        w.event(t_all[-1], "INFO", "runner", "end")
-        if run_record:
-            w.metadata("run", {"status": "completed", "t_end": float(t_all[-1]),
-                               "message_counts": {"/events": 2, **{t: n for t in TOPICS}}})
-    return path
+    return tamper.synthetic_log(path, TOPICS, n, block, run_record)
 
 
 def chunk_offsets(blob: bytes) -> list[int]:

@@ -45,25 +45,9 @@ TOPICS = {"/state": {"q": 2, "qvel": 2}, "/control": {"u": 2}, "/tracking": {"e"
 
 
 def synthetic_log(path: Path, n: int, block: int, run_record: bool = True) -> Path:
-    """A finished log: n rows per channel at 1 kHz, a chunk per ``block`` rows, a run record."""
-    from harness.mcaplog import RunLogWriter
+    import tamper
 
-    t_all = np.arange(n) * DT
-    with RunLogWriter(path, flush_interval=block * DT) as w:
-        for topic, f in TOPICS.items():
-            w.add_channel(topic, f)
-        w.metadata("scenario", {"name": "synthetic"})
-        w.event(0.0, "INFO", "runner", "start")
-        for a in range(0, n, block):
-            t = t_all[a:a + block]
-            for topic, f in TOPICS.items():
-                w.write(topic, t, **{k: np.stack([np.sin(t * (j + 1))] * wd, axis=1)
-                                     for j, (k, wd) in enumerate(f.items())})
-        w.event(t_all[-1], "INFO", "runner", "end")
-        if run_record:
-            w.metadata("run", {"status": "completed", "t_end": float(t_all[-1]),
-                               "message_counts": {"/events": 2, **{t: n for t in TOPICS}}})
-    return path
+    return tamper.synthetic_log(path, TOPICS, n, block, run_record)
 
 
 def _chunks(blob: bytes) -> list[tuple[int, int]]:
