@@ -4,7 +4,6 @@ import os
 import stat
 import struct
 
-import numpy as np
 import pytest
 from mcap.opcode import Opcode
 
