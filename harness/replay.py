@@ -14,6 +14,7 @@ the report then says which build wrote the log.
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import tempfile
 from pathlib import Path
@@ -90,9 +91,10 @@ VOLATILE_METRICS = ("wall_time", "steps_per_second")
 LEGACY_RUN_KEYS = {"seed": "simulation.seed was removed from scenarios; it never had an effect (each "
                              "disturbance component has its own seed)"}
 """Run-record entries older harness builds wrote and this one does not: noted, not compared."""
-REQUIRED_RUN_KEYS = ("status", "message", "t_end", "steps", "message_counts", "final_state",
-                     "scenario_sha256", "mjcf_sha256")
-"""What every run record states and verification must confirm."""
+FORMAT_1_RUN_KEYS = {"scenario", "backend", "seed", "status", "message", "t_end", "steps", "wall_time",
+                     "message_counts", "scenario_sha256", "mjcf_sha256", "final_state", "pid"}
+"""A format-1 run record (``runlog.LOG_FORMAT``) holds exactly these; a later one exactly what
+the re-run's holds. A key missing or extra is a failure: it was removed or forged."""
 
 
 class _Comparison:
@@ -217,6 +219,16 @@ def verify(path) -> dict:
         result = runner.run(sc, backend, log_file=fresh_path, mjcf_xml=mjcf, nominal_xml=nominal)
         fresh = read_log(fresh_path)
     cmp = _Comparison(0.0 if not diffs else CROSS_VERSION_TOLERANCE)
+    fmt = rec.get("log_format", 1)
+    if fmt not in (1, runlog.LOG_FORMAT) or isinstance(fmt, bool):
+        cmp.problems.append(f"scenario.log_format {_short(fmt)}: not a log format this harness reads "
+                            f"(1 to {runlog.LOG_FORMAT})")
+    scenario_keys = {"name", "backend", "config"} | ({"log_format"} if fmt != 1 else set())
+    if set(rec) != scenario_keys:
+        cmp.problems.append(f"the scenario record holds {sorted(rec)}, a format-{fmt} one {sorted(scenario_keys)}")
+    if _without(config, set(scenario.REMOVED_KEYS)) != json.loads(json.dumps(sc.config, default=_plain)):
+        cmp.problems.append("the scenario record's config is not the fully resolved scenario it re-runs "
+                            "(a key missing, added or of another type)")
     if "versions" not in data.metadata:
         cmp.problems.append("the log has no versions record: what it was run with is unknown")
     channels = {}
@@ -247,9 +259,11 @@ def verify(path) -> dict:
         if run_logged.get("status") == "salvaged":
             cmp.problems.append(f"the log was salvaged with data missing (recorded status "
                                 f"{run_logged.get('recorded_status')!r}); see its salvage record")
-        for k in REQUIRED_RUN_KEYS:
-            if k not in run_logged:
-                cmp.problems.append(f"run.{k}: missing from the run record")
+        expected = FORMAT_1_RUN_KEYS if fmt == 1 else set(run_new)
+        for k in sorted(expected - set(run_logged)):
+            cmp.problems.append(f"run.{k}: missing from the run record (log format {fmt})")
+        for k in sorted(set(run_logged) - expected - set(VOLATILE_RUN_KEYS) - {"recorded_status"}):
+            cmp.problems.append(f"run.{k}: not part of a format-{fmt} run record")
         if run_logged.get("message_counts") != data.message_counts:
             cmp.problems.append(f"run.message_counts: the run record says {_short(run_logged.get('message_counts'))}, "
                                 f"the log holds {_short(data.message_counts)}")
@@ -258,17 +272,10 @@ def verify(path) -> dict:
                 continue
             if k == "scenario_sha256" and sc.notes:
                 continue  # the record held keys since removed: checked against the record itself below
-            if k not in run_new:
-                if k in LEGACY_RUN_KEYS:
-                    notes.append(f"run.{k} ignored: {LEGACY_RUN_KEYS[k]}")
-                elif k not in ("recorded_status",):
-                    cmp.problems.append(f"run.{k}: in the log's run record, not in the re-run's")
-                continue
-            if k not in run_logged:
-                if k not in REQUIRED_RUN_KEYS:
-                    notes.append(f"run.{k}: not in the log's run record (written by another harness build)")
-                continue
-            cmp.value(f"run.{k}", run_logged[k], run_new[k])
+            if k in run_logged and k in run_new:
+                cmp.value(f"run.{k}", run_logged[k], run_new[k])
+            elif k in run_logged and k in LEGACY_RUN_KEYS and fmt == 1:
+                notes.append(f"run.{k} ignored: {LEGACY_RUN_KEYS[k]}")
     metrics_logged, metrics_new = data.metadata.get("metrics"), fresh.metadata["metrics"]
     if not isinstance(metrics_logged, dict):
         cmp.problems.append("no metrics record: the run's metrics are unconfirmed")
@@ -294,6 +301,27 @@ def verify(path) -> dict:
             "worst_relative_diff": cmp.worst, "compared": cmp.values, "passed": passed, "problems": cmp.problems,
             "notes": notes, "status_logged": run_logged.get("status") if isinstance(run_logged, dict) else None,
             "status_now": result.status, "channels": channels}
+
+
+def _without(config: dict, dotted: set) -> dict:
+    """``config`` less the dotted keys (those ``resolve(..., from_log=True)`` dropped)."""
+    out = json.loads(json.dumps(config))
+    for key in dotted:
+        *path, last = key.split(".")
+        t = out
+        for p in path:
+            t = t.get(p, {}) if isinstance(t, dict) else {}
+        if isinstance(t, dict):
+            t.pop(last, None)
+    return out
+
+
+def _plain(v):
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    raise TypeError(type(v).__name__)
 
 
 def _event(e: dict) -> dict:

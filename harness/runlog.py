@@ -39,6 +39,11 @@ def default_dir() -> Path:
     return Path(os.environ.get("HARNESS_LOG_DIR", "logs"))
 
 
+LOG_FORMAT = 2
+"""What a log's records hold (``replay.verify`` reads each format by its own rules). 1 (no
+``log_format`` entry): run records with ``seed``; 2: run records with ``duration`` and
+``notes`` instead, a run record also for a run that raised, ``log_format`` in the scenario
+record."""
 FLUSH_INTERVAL = 0.5  # s of sim time: a SIGKILL loses at most this much
 
 
@@ -168,7 +173,8 @@ class RunLog:
         self.config = scenario.config
         self.scenario_name = scenario.name
         self.mjcf = true_plant.xml
-        self.writer.metadata("scenario", {"name": scenario.name, "backend": backend, "config": scenario.config})
+        self.writer.metadata("scenario", {"name": scenario.name, "backend": backend, "config": scenario.config,
+                                          "log_format": LOG_FORMAT})
         self.writer.metadata("versions", versions())
         self.writer.attachment("model.xml", "application/xml", true_plant.xml.encode())
         self.writer.attachment("nominal.xml", "application/xml", nominal_plant.xml.encode())

@@ -152,7 +152,7 @@ def forge_run_record(d: LogData, rng) -> str:
 
 
 def drop_run_key(d: LogData, rng) -> str:
-    key = str(rng.choice(["status", "t_end", "steps", "message_counts"]))
+    key = str(rng.choice(sorted(k for k in d.metadata["run"] if k not in ("wall_time", "pid"))))
     del d.metadata["run"][key]
     return f"run.{key} removed"
 

@@ -85,9 +85,12 @@ def test_a_log_from_before_simulation_seed_was_removed_verifies_with_a_note(log,
     from harness import runlog
 
     d = tamper.copy_of(read_log(log))
+    del d.metadata["scenario"]["log_format"]  # format 1: a run record with seed, without duration and notes
     d.metadata["scenario"]["config"]["simulation"]["seed"] = 0
-    d.metadata["run"]["seed"] = 0
-    d.metadata["run"]["scenario_sha256"] = runlog.scenario_sha256(d.metadata["scenario"]["config"])
+    run = d.metadata["run"]
+    del run["duration"], run["notes"]
+    run["seed"] = 0
+    run["scenario_sha256"] = runlog.scenario_sha256(d.metadata["scenario"]["config"])
     old = tamper.write(d, tmp_path / "old.mcap")
     v = replay.verify(old)
     assert v["passed"], v["problems"]
@@ -95,3 +98,13 @@ def test_a_log_from_before_simulation_seed_was_removed_verifies_with_a_note(log,
     d.metadata["run"]["scenario_sha256"] = "0" * 64  # the record's own hash is still checked
     v = replay.verify(tamper.write(d, tmp_path / "old-forged.mcap"))
     assert not v["passed"] and any("scenario_sha256" in p for p in v["problems"])
+
+
+@pytest.mark.parametrize("key", ["duration", "notes", "backend", "scenario"])
+def test_a_run_record_entry_removed_fails_in_either_format(log, tmp_path, key):
+    """Found by the bad-metadata campaign: entries outside a fixed list passed when removed."""
+    d = tamper.copy_of(read_log(log))
+    del d.metadata["run"][key]
+    assert not replay.verify(tamper.write(d, tmp_path / "v2.mcap"))["passed"]
+    del d.metadata["scenario"]["log_format"]  # posing as a format-1 log does not help
+    assert not replay.verify(tamper.write(d, tmp_path / "v1.mcap"))["passed"]
