@@ -7,6 +7,10 @@ law's kernel). numba compiles each if-chain once, so the engine loop, the ODE ri
 share one compiled law; the batch pass evaluates ``law_time`` once per batch step for the
 simulations whose ``time_params`` entries are the same bits, which gives the same values as
 each evaluating its own.
+
+A dispatch never falls through: an id without a branch raises (once the last branch ran
+computed torque for any unknown id: a registration mistake became another law's physics).
+``tests/test_dispatch.py`` walks every registered law through both entry points.
 """
 
 from __future__ import annotations
@@ -27,7 +31,9 @@ def law_time(law_id, par, ny, t):
         return funnel_bir2021.time_terms(par, ny, t)
     if law_id == 3:
         return funnel_hackl2013.time_terms(par, ny, t)
-    return computed_torque.time_terms(par, ny, t)
+    if law_id == 4:
+        return computed_torque.time_terms(par, ny, t)
+    raise ValueError("law_time: no compiled law has this LAW_ID")
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -40,4 +46,6 @@ def law_given_time(law_id, par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, 
         return funnel_bir2021.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
     if law_id == 3:
         return funnel_hackl2013.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
-    return computed_torque.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    if law_id == 4:
+        return computed_torque.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    raise ValueError("law_given_time: no compiled law has this LAW_ID")

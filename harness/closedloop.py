@@ -42,16 +42,20 @@ N_GLOBAL = 6
 def plant_output(model_id, par, q, qvel, y, ydot, f, binv):
     if model_id == 0:
         two_link_arm.output_kernel(par, q, qvel, y, ydot, f, binv)
-    else:
+    elif model_id == 1:
         mass_on_car.output_kernel(par, q, qvel, y, ydot, f, binv)
+    else:  # never another plant's physics (MODEL_IDS; tests/test_dispatch.py)
+        raise ValueError("plant_output: no compiled plant has this model id")
 
 
 @njit(cache=True, error_model="numpy")
 def plant_dynamics(model_id, par, q, qvel, M, c, g, p):
     if model_id == 0:
         two_link_arm.dynamics_kernel(par, q, qvel, M, c, g, p)
-    else:
+    elif model_id == 1:
         mass_on_car.dynamics_kernel(par, q, qvel, M, c, g, p)
+    else:
+        raise ValueError("plant_dynamics: no compiled plant has this model id")
 
 
 @njit(cache=True, inline="always", error_model="numpy")
