@@ -137,8 +137,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "figures to OUT/plots. Rerunning with the same --out resumes.")
     sw.add_argument("spec", help="sweep file (TOML)")
     sw.add_argument("--workers", type=_positive_int, default=None, metavar="N",
-                    help="local worker processes (default: the spec's, else the number of CPUs)")
-    sw.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler, e.g. tcp://host:8786")
+                    help="local worker processes, at most 4 per CPU (default: the spec's, else the number of CPUs)")
+    sw.add_argument("--scheduler", metavar="ADDRESS",
+                    help="Dask scheduler, e.g. tcp://host:8786 (tls:// with certificates in Dask's configuration)")
     sw.add_argument("--out", metavar="DIR", help="output folder (default: logs/sweeps/<spec name>)")
     sw.add_argument("--json", action="store_true", help="print the summary as JSON")
     sw.set_defaults(func=cmd_sweep)

@@ -12,7 +12,9 @@ the signal here, so the exit code says which one came whatever caught it:
   would end the process at once: no log finished, no child stopped, no row kept).
 - :func:`forward` passes a stop signal on to worker processes; :func:`stop_workers_on_signal`
   is a worker's initializer: a stop signal is noted, and every run that starts after it in
-  that process starts stopped (:func:`latched`), so a worker told to stop starts nothing new.
+  that process starts stopped (:func:`latched`), so a worker told to stop starts nothing new;
+  :func:`shield_forkserver` keeps multiprocessing's forkserver alive through a stop signal to
+  the process group, so that a pool does not lose track of its workers.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import sys
 import threading
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -92,6 +95,30 @@ def stop_workers_on_signal() -> None:
 def latched() -> str | None:
     """In a worker (``stop_workers_on_signal``) that got a stop signal: its name; else None."""
     return _received[0] if _latch and _received else None
+
+
+def in_forkserver() -> bool:
+    """Whether this process is multiprocessing's forkserver (known by the command line the
+    standard library starts it with)."""
+    return any(arg.startswith("from multiprocessing.forkserver import main") for arg in sys.orig_argv)
+
+
+def shield_forkserver() -> None:
+    """In multiprocessing's forkserver, while it imports its preload modules: SIGINT and SIGTERM
+    ignored.
+
+    A pool knows whether its workers live through the forkserver (each worker's exit status comes
+    through it): killed by a SIGTERM to the whole process group (a batch scheduler's way), it
+    takes that knowledge with it, the pool declares every worker dead while they run on, and they
+    are orphaned. The standard library ignores SIGINT there only once its preload imports are
+    done: a Ctrl-C during them printed a KeyboardInterrupt traceback and ended it. Ignoring costs
+    nothing: the forkserver ends when the process that started it does (its pipe from it closes).
+    Its workers inherit the dispositions until their initializer (``stop_workers_on_signal``)
+    installs theirs. Anywhere else, a no-op.
+    """
+    if in_forkserver():
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def forward(pids, signum: int = signal.SIGINT) -> None:

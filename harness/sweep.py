@@ -25,10 +25,21 @@ there are about four per worker and handed out largest first. Other backends (an
 Failures never lose a row: a run that diverges is a row with its status, an exception in a
 worker is an ``error`` row with a one-line message, a worker process that dies has its
 runs retried (split one per task) and, after ``MAX_ATTEMPTS``, reported as ``error``.
-SIGINT: the first stops handing out work, forwards the signal to the local workers and
-waits for the runs in flight (they stop at their next block with status ``interrupted``,
-which a rerun runs again; on Dask, tasks not yet started are cancelled and running ones
-finish); the second abandons them. Exit status 130.
+
+Stop signals (``harness.signals``): SIGINT and SIGTERM alike. The first stops handing out
+work, forwards the same signal to the local workers and waits for the runs in flight (they
+stop at their next block with status ``interrupted``, which a rerun runs again; a task a
+worker takes after the signal starts nothing; on Dask, tasks not yet started are cancelled and
+running ones finish); the rows of finished runs are kept and the table and summary written as
+usual. The second abandons the runs in flight (their workers are killed: a worker's own stop
+handler would otherwise keep it running). Every worker has ended when the sweep returns, so the
+forkserver and multiprocessing's resource tracker, which end when their last user does, end
+with the command. Exit status 130 (SIGINT) or 143 (SIGTERM) when a run is left without its
+final row; a signal that comes once every run has its row changes nothing (exit 0).
+
+OUT is locked for the sweep's life (``sweeptable.OutLock``): a second sweep into it refuses.
+A scheduler is reached, and heard to answer, within ``SCHEDULER_TIMEOUT`` or the sweep stops
+in one line (exit 2) having left nothing in OUT.
 
 Every run leaves an MCAP log ``OUT/logs/<index>-<key>.mcap``; the sweep writes
 ``OUT/results.csv``, ``OUT/results.jsonl`` and summary figures ``OUT/plots/*.png``
@@ -40,17 +51,23 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures as cf
+import contextlib
 import dataclasses
 import math
 import multiprocessing
 import os
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
-from harness import _numba_cache, runlog, sweepspec, sweeptable
-from harness.errors import HarnessError, InputError
+from harness import signals
+
+signals.shield_forkserver()  # first: this module is the forkserver's preload (_Local), see there
+
+from harness import _numba_cache, runlog, safeout, sweepspec, sweeptable  # noqa: E402
+from harness.errors import HarnessError, InputError  # noqa: E402
 
 MAX_ATTEMPTS = 3
 """Tries of a run whose worker process died (a crash that repeats is the run's, not bad luck)."""
@@ -59,6 +76,11 @@ TASKS_PER_WORKER = 4
 MIN_CHUNK = 16
 """Fewest simulations per batch when a group has that many (below, Python's per-batch-step
 cost is no longer small against the batch's step)."""
+SCHEDULER_TIMEOUT = 10.0
+"""Seconds to reach a Dask scheduler and hear its answer: room for a scheduler across a network
+or one busy starting, short enough that a wrong address reads as an error, not a hang."""
+SCHEMES = ("tcp", "tls")
+"""Scheduler address schemes a sweep can use (no scheme: tcp)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,12 +139,8 @@ def error_row(item: RunItem, exc: BaseException, *, final: bool = True) -> dict:
     return _row(item, "error", _one_line(exc), final=final)
 
 
-_STOP: str | None = None
-"""Set in a worker by SIGINT outside a run (a run's own handler, runner.Interrupt, stops the run)."""
-
-
 def _interrupted(item: RunItem) -> dict:
-    return _row(item, "interrupted", f"{_STOP} before the run started", final=False)
+    return _row(item, "interrupted", f"{signals.latched()} before the run started", final=False)
 
 
 def execute(task: Task) -> list[dict]:
@@ -135,7 +153,7 @@ def execute(task: Task) -> list[dict]:
             ready.append((item, scenario.load(task.base, list(item.overrides), task.duration)))
         except Exception as exc:  # noqa: BLE001 - becomes the run's error row
             rows.append(error_row(item, exc))
-    if _STOP:
+    if signals.latched():  # a worker told to stop (stop_workers_on_signal) starts nothing new
         return rows + [_interrupted(item) for item, _ in ready]
     if task.batched and len(ready) > 1:
         try:
@@ -146,7 +164,7 @@ def execute(task: Task) -> list[dict]:
         else:
             return rows + [_result_row(item, r, task.collect) for (item, _), r in zip(ready, results)]
     for item, sc in ready:
-        if _STOP:
+        if signals.latched():
             rows.append(_interrupted(item))
             continue
         try:
@@ -193,18 +211,6 @@ def plan(spec: sweepspec.SweepSpec, todo: list, workers: int, log_dir: Path) -> 
     return tasks
 
 
-def _worker_init() -> None:
-    # A run in flight sees SIGINT through runner.Interrupt (installed around each run) and
-    # stops at its next block; outside a run, SIGINT marks the worker so that it starts no
-    # further run (execute returns ``interrupted`` rows for them).
-    signal.signal(signal.SIGINT, _worker_sigint)
-
-
-def _worker_sigint(signum, _frame) -> None:
-    global _STOP
-    _STOP = signal.Signals(signum).name
-
-
 class _Local:
     """A process pool (forkserver where available: no threads or numba state are forked)."""
 
@@ -212,13 +218,19 @@ class _Local:
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         if ctx.get_start_method() == "forkserver":
+            # importing harness.sweep there also keeps the forkserver through a stop signal to the
+            # process group (signals.shield_forkserver)
             ctx.set_forkserver_preload(["harness.sweep", "harness.batch_backend"])
         self.workers = workers
         self._ctx = ctx
         self.pool = self._new()
 
     def _new(self):
-        return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx, initializer=_worker_init)
+        # A run in flight sees a stop signal through runner.Interrupt and stops at its next block;
+        # outside a run the signal latches the worker, which then starts no further run (execute
+        # returns ``interrupted`` rows for them), so a task it takes later costs nothing.
+        return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx,
+                                      initializer=signals.stop_workers_on_signal)
 
     def submit(self, task):
         return self.pool.submit(execute, task)
@@ -232,35 +244,122 @@ class _Local:
         # interrupt could not reach runs in flight when only this process got the signal.
         return list((getattr(self.pool, "_processes", None) or {}).values())
 
-    def interrupt(self):
-        """Forwards SIGINT to the workers (first interrupt): runs in flight stop at their next block."""
-        for p in self._workers():
-            try:
-                os.kill(p.pid, signal.SIGINT)
-            except (OSError, TypeError):
-                pass
+    def interrupt(self, signum: int):
+        """Forwards the stop signal to the workers (first interrupt): runs in flight stop at their
+        next block. Needed when only this process got it (``timeout``, ``kill PID``)."""
+        signals.forward([p.pid for p in self._workers()], signum)
 
     def abandon(self):
-        """Stops the worker processes now (second interrupt)."""
-        for p in self._workers():
-            p.terminate()
+        """Ends the worker processes now (second interrupt). SIGKILL: their stop handler only notes
+        SIGTERM. Waited for, so that none outlives the sweep."""
+        workers = self._workers()
+        for p in workers:
+            with contextlib.suppress(OSError, ValueError):
+                p.kill()
         self.pool.shutdown(wait=False, cancel_futures=True)
+        for p in workers:
+            with contextlib.suppress(OSError, ValueError, AssertionError):
+                p.join(5.0)  # a killed process ends at once; the bound only guards against the impossible
 
     def close(self):
         self.pool.shutdown(wait=True, cancel_futures=True)
 
 
+def check_scheduler(address: str) -> str:
+    """The address's scheme, when a sweep can use it (``SCHEMES``; none given: tcp).
+
+    Raises:
+      InputError: another scheme. ``ucx://`` needs a UCX communication backend that ``.[cluster]``
+        does not install and this command cannot set up; ``inproc://`` reaches only a scheduler in
+        this very process.
+    """
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme not in SCHEMES:
+        why = (" (UCX needs its own communication backend, which .[cluster] does not install)" if scheme == "ucx"
+               else "")
+        raise InputError(f"scheduler {address}: {scheme}:// is not supported{why}; use tcp://HOST:PORT "
+                         "(or tls://HOST:PORT with certificates in Dask's configuration)")
+    if not rest:
+        raise InputError(f"scheduler {address}: no host and port (use {scheme}://HOST:PORT)")
+    return scheme
+
+
+def _tls_security():
+    """Dask's security settings for tls:// (certificates come from Dask's configuration: the CLI
+    takes none), or InputError when it names none."""
+    from distributed.security import Security
+
+    security = Security()
+    if security.get_connection_args("client").get("ssl_context") is None:
+        raise InputError("a tls:// scheduler needs the client's certificates, which harness sweep reads from "
+                         "Dask's configuration: set distributed.comm.tls.ca-file, distributed.comm.tls.client.cert "
+                         "and distributed.comm.tls.client.key (e.g. DASK_DISTRIBUTED__COMM__TLS__CA_FILE=...), "
+                         "or use tcp://")
+    return security
+
+
+def _hello(address: str, connection_args: dict, timeout: float) -> None:
+    """Connects to the scheduler and asks who it is, all within ``timeout`` seconds.
+
+    ``Client(timeout=...)`` bounds only the TCP connection: a server that accepts and never
+    answers holds its handshake forever. This asks on a thread of its own (an event loop of its
+    own, whatever the caller runs) and gives up at the deadline.
+
+    Raises:
+      InputError: no answer in time, no connection, or an answer that is not a scheduler's.
+    """
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def ask():
+        comm = await connect(address, timeout=timeout, **connection_args)
+        try:
+            await comm.write({"op": "identity", "reply": True, "n_workers": 0})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    box = {}
+
+    def run():
+        try:
+            box["reply"] = asyncio.run(asyncio.wait_for(ask(), timeout))
+        except BaseException as exc:  # noqa: BLE001 - reported below, in the caller's thread
+            box["error"] = exc
+
+    thread = threading.Thread(target=run, name="harness-scheduler-hello", daemon=True)
+    thread.start()
+    thread.join(timeout + 2.0)  # wait_for ends the thread at the deadline; the margin is its own clean-up
+    where = f"the Dask scheduler at {address}"
+    if thread.is_alive() or isinstance(box.get("error"), (TimeoutError, asyncio.TimeoutError)):
+        raise InputError(f"{where} did not answer within {timeout:g} s (is it a Dask scheduler, and running?)")
+    if "error" in box:
+        raise InputError(f"cannot reach {where}: {_one_line(box['error'])}")
+    reply = box.get("reply")
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise InputError(f"{where} answered, but not as a Dask scheduler")
+
+
 class _Dask:
     """A Dask cluster used as a concurrent.futures Executor (``Client.get_executor``)."""
 
-    def __init__(self, address: str):
+    def __init__(self, address: str, timeout: float | None = None):
+        timeout = SCHEDULER_TIMEOUT if timeout is None else timeout
+        scheme = check_scheduler(address)
         try:
             from dask.distributed import Client
         except ImportError:
             raise InputError('the Dask scheduler needs dask: pip install ".[cluster]"') from None
+        security = _tls_security() if scheme == "tls" else None
+        args = security.get_connection_args("client") if security is not None else {}
+        _hello(address, args, timeout)
         try:
-            self.client = Client(address, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
+            # answered a moment ago: the client's own handshake follows at once
+            self.client = Client(address, timeout=f"{timeout}s", security=security)
+        except Exception as exc:  # noqa: BLE001 - any failure to connect is the address's, in one line
             raise InputError(f"cannot reach the Dask scheduler at {address}: {_one_line(exc)}") from None
         self.pool = self.client.get_executor(pure=False)
         self.workers = max(1, sum(w.get("nthreads", 1) for w in self.client.scheduler_info()["workers"].values()))
@@ -271,7 +370,7 @@ class _Dask:
     def restart(self):
         pass
 
-    def interrupt(self):
+    def interrupt(self, signum: int):
         """Remote workers cannot be signalled: cancelled tasks do not start, running ones finish."""
 
     def abandon(self):
@@ -284,28 +383,43 @@ class _Dask:
             self.client.close()
 
 
-class _Sigint:
-    """First SIGINT sets ``flag``; the second raises KeyboardInterrupt (main thread only)."""
+class _Stop:
+    """SIGINT and SIGTERM for a sweep's life (main thread only): the first sets ``flag`` (the
+    sweep stops handing out work and finishes), the second raises KeyboardInterrupt while there
+    are runs to abandon (``abandonable``: the warm-up and the pool's life), later ones, and any
+    once the pool is closed (the rows are in; the table and summary take moments), are only
+    noted. Each is noted in ``harness.signals`` (the exit code says which came), and so is one
+    that a run in this process caught itself (``runner.Interrupt`` during the warm-up): every
+    signal noted since entry counts."""
 
     def __init__(self):
-        self.flag = False
-        self._old = None
+        self._mark = signals.mark()
+        self._old = {}
+        self.abandonable = False
+
+    @property
+    def flag(self) -> bool:
+        return bool(signals.received_since(self._mark))
 
     def __enter__(self):
-        try:
-            self._old = signal.signal(signal.SIGINT, self._handle)
-        except ValueError:
-            self._old = None
+        self._mark = signals.mark()
+        for sig in signals.STOP_SIGNALS:
+            try:
+                self._old[sig] = signal.signal(sig, self._handle)
+            except ValueError:  # not the main thread: the caller's handlers stay
+                pass
         return self
 
-    def _handle(self, *_):
-        if self.flag:
-            raise KeyboardInterrupt
-        self.flag = True
+    def _handle(self, signum, _frame):
+        before = len(signals.received_since(self._mark))
+        signals.note(signum)
+        if before == 1 and self.abandonable:
+            raise KeyboardInterrupt(signal.Signals(signum).name)
 
     def __exit__(self, *exc):
-        if self._old is not None:
-            signal.signal(signal.SIGINT, self._old)
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+        self._old = {}
         return False
 
 
@@ -390,6 +504,25 @@ def _open_out(spec: sweepspec.SweepSpec, out: Path, log_dir: Path, res: Resume, 
     return moved
 
 
+def _new_folders(path: Path) -> list[Path]:
+    """The folders ``safeout.output_dir(path)`` would create, deepest first."""
+    made = []
+    while not os.path.lexists(path) and path != path.parent:
+        made.append(path)
+        path = path.parent
+    return made
+
+
+def local_workers(spec: sweepspec.SweepSpec, workers: int | None) -> int:
+    """The local pool's size: ``workers``, else the spec's, else one per CPU; InputError beyond
+    ``sweepspec.max_workers()`` naming where the number came from."""
+    if workers is not None:
+        return sweepspec.check_workers(workers, "--workers")
+    if spec.workers is not None:
+        return sweepspec.check_workers(spec.workers, f"the sweep file's workers ({spec.name})")
+    return sweepspec.default_workers()
+
+
 def run_sweep(spec: sweepspec.SweepSpec, out: Path, *, workers: int | None = None, scheduler: str | None = None,
               progress=None) -> dict:
     """Runs (or resumes) a sweep into ``out``; returns the summary (see ``cli_main``).
@@ -400,27 +533,49 @@ def run_sweep(spec: sweepspec.SweepSpec, out: Path, *, workers: int | None = Non
       progress: called with (rows done, rows to do) after each task.
 
     Raises:
-      InputError: a run that does not validate, or ``out`` holding a sweep table with other
-        columns (nothing in ``out`` is changed then).
+      InputError: a run that does not validate, an unusable ``out``, ``out`` holding a sweep
+        table with other columns or damaged files, ``out`` in use by another sweep, a scheduler
+        that cannot be reached (nothing in ``out`` is changed then, and an ``out`` this call
+        created is removed again).
     """
-    out = Path(out).resolve()  # log paths in the table (and on Dask workers) do not depend on a cwd
     t0 = time.perf_counter()
+    scheduler = scheduler or spec.scheduler
+    if scheduler:
+        check_scheduler(scheduler)
+    n_local = None if scheduler else local_workers(spec, workers)
     runs = spec.runs()
     scenarios = sweepspec.validate(spec, runs)
     runs = spec.keyed(runs, scenarios)
     t_valid = time.perf_counter() - t0
+    made = _new_folders(Path(out).absolute())
+    # resolved: log paths in the table (and on Dask workers) do not depend on a cwd
+    out = safeout.output_dir(out, "--out").resolve()
+    lock = sweeptable.OutLock(out)
+    opened = False
+    try:
+        lock.acquire()
+        summary = _run_locked(spec, out, runs, scenarios, scheduler, n_local, progress, t0, t_valid)
+        opened = True
+        return summary
+    finally:
+        lock.release()
+        if not opened:
+            for folder in made:  # only what this call created, and only while empty
+                with contextlib.suppress(OSError):
+                    os.rmdir(folder)
+
+
+def _run_locked(spec, out: Path, runs, scenarios, scheduler, n_local, progress, t0, t_valid) -> dict:
     sweeptable.check_identity(out, [p.key for p in spec.params], spec.collect)
     log_dir = out / "logs"
-    jsonl = out / "results.jsonl"
+    jsonl = out / sweeptable.RESULTS_JSONL
     previous = sweeptable.read_rows(jsonl)
     res = match_previous(runs, previous, log_dir)
     todo = [(run, sc) for run, sc in zip(runs, scenarios) if run.key not in res.kept]
-    scheduler = scheduler or spec.scheduler
-    executed, interrupted = 0, False
+    stats = {"executed": 0}
     n_workers = None
     # The executor first: a scheduler that cannot be reached leaves OUT as it was.
-    ex = (_Dask(scheduler) if scheduler else _Local(workers or spec.workers or sweepspec.default_workers())) \
-        if todo else None
+    ex = (_Dask(scheduler) if scheduler else _Local(n_local)) if todo else None
     try:
         moved = _open_out(spec, out, log_dir, res, bool(previous))
     except BaseException:
@@ -428,34 +583,44 @@ def run_sweep(spec: sweepspec.SweepSpec, out: Path, *, workers: int | None = Non
             ex.close()
         raise
     t1 = time.perf_counter()
-    if ex is not None:
-        _warm_up(spec, scenarios)
-        n_workers = ex.workers
-        tasks = plan(spec, todo, ex.workers, log_dir)
-        try:
-            with sweeptable.Appender(jsonl) as sink, _Sigint() as stop:
-                executed, interrupted = _drive(ex, tasks, sink, stop, len(todo), progress)
-        except KeyboardInterrupt:
-            ex.abandon()
-            interrupted = True
-        else:
-            ex.close()
-    t_run = time.perf_counter() - t1
-    rows = sweeptable.read_rows(jsonl)
-    index = {run.key: run.index for run in runs}
-    table = [{**r, "index": index[k]} for k, r in rows.items() if k in index]
-    late = [r for k, r in rows.items() if k not in index]  # not this sweep's (OUT shared meanwhile): kept too
-    if late:
-        moved = sweeptable.supersede(out, late)
-    csv_path, jsonl_path = sweeptable.write_tables(out, table, [p.key for p in spec.params])
-    figures = []
-    if spec.plots and table:
-        from harness import sweepplots
+    with _Stop() as stop:
+        if ex is not None:
+            n_workers = ex.workers
+            stop.abandonable = True
+            try:
+                if not stop.flag:
+                    _warm_up(spec, scenarios)
+                tasks = plan(spec, todo, ex.workers, log_dir)
+                with sweeptable.Appender(jsonl) as sink:
+                    _drive(ex, tasks, sink, stop, len(todo), progress, stats)
+                ex.close()  # waits for the runs in flight: a second signal here abandons them too
+            except KeyboardInterrupt:  # the second stop signal
+                ex.abandon()
+            except BaseException:
+                ex.abandon()
+                raise
+            finally:
+                stop.abandonable = False
+        t_run = time.perf_counter() - t1
+        rows = sweeptable.read_rows(jsonl)
+        index = {run.key: run.index for run in runs}
+        table = [{**r, "index": index[k]} for k, r in rows.items() if k in index]
+        late = [r for k, r in rows.items() if k not in index]  # not this sweep's (OUT shared meanwhile): kept too
+        if late:
+            moved = sweeptable.supersede(out, late)
+        csv_path, jsonl_path = sweeptable.write_tables(out, table, [p.key for p in spec.params])
+        figures = []
+        if spec.plots and table:
+            from harness import sweepplots
 
-        figures = [str(p) for p in sweepplots.figures(spec, table, out / "plots")]
+            figures = [str(p) for p in sweepplots.figures(spec, table, out / "plots")]
+        signalled = stop.flag
     counts = collections.Counter(r["status"] for r in table)
+    unfinished = len(runs) - sum(1 for r in table if r.get("final", True))
+    # Interrupted only when a run is left to do: a signal after every run has its row changes nothing.
+    interrupted = bool(unfinished) and (signalled or counts.get("interrupted", 0) > 0)
     return {"spec": spec.name, "out": str(out), "runs": len(runs), "skipped": len(runs) - len(todo),
-            "executed": executed, "missing": len(runs) - len(table), "interrupted": interrupted,
+            "executed": stats["executed"], "missing": len(runs) - len(table), "interrupted": interrupted,
             "superseded": len(res.superseded) + len(late), "superseded_jsonl": str(moved) if moved else None,
             "log_missing": res.log_missing,
             "status": {s: counts.get(s, 0) for s in sweeptable.STATUSES},
@@ -464,16 +629,19 @@ def run_sweep(spec: sweepspec.SweepSpec, out: Path, *, workers: int | None = Non
             "figures": figures}
 
 
-def _drive(ex, tasks: list[Task], sink, stop: _Sigint, n_todo: int, progress) -> tuple[int, bool]:
-    """Submits the tasks, writes rows as tasks return; returns (runs executed, interrupted)."""
+def _drive(ex, tasks: list[Task], sink, stop: _Stop, n_todo: int, progress, stats: dict) -> None:
+    """Submits the tasks, writes rows as tasks return; counts the runs executed in ``stats``
+    (kept there, not returned, so that a second signal, which abandons this, loses no count)."""
+    if stop.flag:
+        return  # stopped before the first task (during the warm-up)
     futures = {ex.submit(t): t for t in tasks}
     pending = set(futures)
-    executed, cancelled, any_interrupted = 0, False, False
+    cancelled = False
     while pending:
         if stop.flag and not cancelled:
             for f in pending:
                 f.cancel()
-            ex.interrupt()
+            ex.interrupt(signals.last())
             cancelled = True
         done, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
         retry = []
@@ -491,10 +659,9 @@ def _drive(ex, tasks: list[Task], sink, stop: _Sigint, n_todo: int, progress) ->
                 rows = [error_row(item, exc) for item in task.runs]
             for row in rows:
                 sink.write(row)
-            executed += sum(1 for r in rows if r["status"] != "interrupted")
-            any_interrupted = any_interrupted or any(r["status"] == "interrupted" for r in rows)
+            stats["executed"] += sum(1 for r in rows if r["status"] != "interrupted")
             if progress:
-                progress(executed, n_todo)
+                progress(stats["executed"], n_todo)
         if retry:
             ex.restart()
             # every future of a broken pool fails; resubmit what has not come back yet
@@ -505,7 +672,6 @@ def _drive(ex, tasks: list[Task], sink, stop: _Sigint, n_todo: int, progress) ->
                 nf = ex.submit(t)
                 futures[nf] = t
                 pending.add(nf)
-    return executed, stop.flag or any_interrupted
 
 
 def _lost(task: Task, exc: BaseException, retry: list, cancelled: bool) -> list[dict]:
@@ -524,18 +690,46 @@ def default_out(spec: sweepspec.SweepSpec) -> Path:
     return runlog.default_dir() / "sweeps" / spec.name
 
 
+_QUIET_EXIT = []
+
+
+def _ignore_stop_signals_at_exit() -> None:
+    """Registers (once) an exit hook that ignores SIGINT and SIGTERM while the interpreter exits.
+
+    By then the command is done, its summary out and its exit code set; the interpreter's own
+    tear-down takes moments during which its handlers are gone, and a stop signal (a second
+    Ctrl-C, ``timeout`` firing as the sweep ends) would only replace that exit code with death
+    by the signal. An exit hook runs before the interpreter resets its signal handlers, and an
+    ignored signal stays ignored through that reset.
+    """
+    if _QUIET_EXIT:
+        return
+    import atexit
+
+    def quiet():
+        for sig in signals.STOP_SIGNALS:
+            with contextlib.suppress(ValueError, OSError):
+                signal.signal(sig, signal.SIG_IGN)
+
+    atexit.register(quiet)
+    _QUIET_EXIT.append(quiet)
+
+
 def cli_main(args) -> int:
     """``harness sweep``: prints a summary (or ``--json``).
 
-    Exit 0 when every run has its row, whatever the rows' statuses (a diverged run is a result);
-    1 when a run has none or an ``error`` row; 130 interrupted; 2 (``InputError``) for bad input
-    or an ``--out`` holding another table.
+    Exit 0 when every run has its row, whatever the rows' statuses (diverged and boundary runs are
+    results); 1 when a run has none or an ``error`` row (it failed to produce a result); 130
+    (SIGINT) or 143 (SIGTERM) when a stop signal left runs to do; 2 (``InputError``) for bad input,
+    an unusable ``--out`` or one holding another table, damaged files or a running sweep, or an
+    unreachable scheduler.
     """
     import json
 
+    _ignore_stop_signals_at_exit()
+    if args.workers is not None:
+        sweepspec.check_workers(args.workers, "--workers")  # before reading anything: a typo is a typo
     spec = sweepspec.load(args.spec)
-    if args.workers is not None and args.workers < 1:
-        raise InputError(f"--workers must be >= 1, got {args.workers}")
     out = Path(args.out) if args.out else default_out(spec)
     update = None
     if sys.stderr.isatty() and not args.json:
@@ -563,5 +757,5 @@ def cli_main(args) -> int:
         if summary["interrupted"]:
             print("  interrupted: rerun the same command to finish the remaining runs")
     if summary["interrupted"]:
-        return 130
+        return signals.exit_code()
     return 1 if summary["status"]["error"] or summary["missing"] else 0

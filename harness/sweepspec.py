@@ -7,7 +7,7 @@ A sweep file is TOML::
     duration = 0.1                 # s; overrides simulation.duration of every run
     log_rate_hz = 100.0            # every run logs to MCAP, a sweep maybe at a lower rate (at most 1/timestep)
     collect = ["max_abs_error", "peak_abs_u"]      # RunResult.metrics names (default: DEFAULT_COLLECT)
-    # optional: scheduler = "tcp://host:8786" (Dask), workers = 4, batch_size = 256,
+    # optional: scheduler = "tcp://host:8786" (Dask), workers = 4 (at most 4 per CPU), batch_size = 256,
     #           batch_threads = 1, plots = true
 
     [set]                          # fixed overrides of every run, as `harness run --set`
@@ -485,3 +485,26 @@ def validate(spec: SweepSpec, runs: list[Run] | None = None) -> list:
 
 def default_workers() -> int:
     return os.cpu_count() or 1
+
+
+WORKERS_PER_CPU = 4
+"""Cap on local worker processes per CPU (``max_workers``). Runs are CPU-bound and each worker is
+a process with its own MuJoCo and numba runtime: past one per core, more only add memory and
+start-up time (a few per core still let a core's share be taken up while another worker
+compiles or writes its log); a number far beyond is a typo, and a pool would start one process
+per task up to it."""
+
+
+def max_workers() -> int:
+    """The most local worker processes a sweep starts: ``WORKERS_PER_CPU`` per CPU."""
+    return WORKERS_PER_CPU * default_workers()
+
+
+def check_workers(n: int, where: str) -> int:
+    """``n`` when it is a usable local pool size, else InputError naming ``where`` it came from."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise InputError(f"{where} must be an integer >= 1, got {n!r}")
+    if n > max_workers():
+        raise InputError(f"{where} must be at most {max_workers()} ({WORKERS_PER_CPU} per CPU: runs are CPU-bound, "
+                         f"more worker processes only add memory and start-up time), got {n}")
+    return n

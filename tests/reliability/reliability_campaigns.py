@@ -35,6 +35,11 @@ prints one figure per row (and writes ``results.json`` under ``--out``). Rows:
                   data loss and silently wrong results (rows_data_loss.py): recover never
                   replaces or deletes what it did not write; a salvage reports every hole; a
                   tampered log never verifies; the engine's horizon and the period bisection
+  sweep-tables, sweep-resume, sweep-signals
+                  sweeps (rows_sweep.py): a damaged OUT is refused in one line and left as it
+                  is, or resumed correctly; an edit between two invocations reruns exactly the
+                  changed runs and loses no row; SIGINT/SIGTERM keep every finished row, exit
+                  130/143 and leave no process behind
 
 Figures come from the machine this runs on (the noisy 2-core development VM for the numbers
 in docs/reliability.md).
@@ -68,6 +73,7 @@ import numpy as np  # noqa: E402
 import reliability_lib as rl  # noqa: E402
 import rows_bad_io as bad_io  # noqa: E402
 import rows_data_loss as data_loss  # noqa: E402
+import rows_sweep as sweep_rows  # noqa: E402
 
 ROOT = rl.ROOT
 
@@ -1195,6 +1201,9 @@ ROWS = {
     "verify-tamper": lambda w, q: data_loss.row_verify_tamper(w, 2 if q else 10),
     "horizons": lambda w, q: data_loss.row_horizons(w, 100 if q else 1000),
     "max-period-horizon": lambda w, q: data_loss.row_max_period_horizon(w, 10 if q else 100),
+    "sweep-tables": lambda w, q: sweep_rows.row_sweep_tables(w, 60 if q else 1000),
+    "sweep-resume": lambda w, q: sweep_rows.row_sweep_resume(w, 5 if q else 100),
+    "sweep-signals": lambda w, q: sweep_rows.row_sweep_signals(w, 4 if q else 40),
 }
 
 
