@@ -728,10 +728,12 @@ def row_sigkill(workdir: Path, trials: int = 50, seed: int = 0) -> dict:
 
 
 def row_signals(workdir: Path, trials: int = 3, seed: int = 0) -> dict:
-    """SIGINT and SIGTERM to ``harness run`` at random points (after the log exists): exit 130,
+    """SIGINT and SIGTERM to ``harness run`` at random points (after the log exists): exit 130 or
+    143 (harness.signals.EXIT_CODES),
     finished log (read_log), run record status interrupted naming the signal, t_end consistent
     with the last logged row; a signal during start-up leaves no log claiming anything."""
     from harness.mcaplog import read_log
+    from harness.signals import EXIT_CODES
 
     workdir = Path(workdir) / "signals"
     rng = random.Random(seed)
@@ -756,7 +758,8 @@ def row_signals(workdir: Path, trials: int = 3, seed: int = 0) -> dict:
         logs = list(out.glob("*.mcap"))
         partials = list(out.glob("*.partial"))
         if when == "running":
-            ok = partial is not None and proc.returncode == 130 and len(logs) == 1 and not partials
+            ok = (partial is not None and proc.returncode == EXIT_CODES[sig.name] and len(logs) == 1
+                  and not partials)
             if ok:
                 data = read_log(logs[0])
                 run = data.metadata["run"]
@@ -770,14 +773,14 @@ def row_signals(workdir: Path, trials: int = 3, seed: int = 0) -> dict:
         else:
             claims = rl.log_claims(out)
             rec["logs"] = claims
-            ok = proc.returncode in (130, -sig) and not any(c["status"] == "completed" for c in claims)
+            ok = proc.returncode in (EXIT_CODES[sig.name], -sig) and not any(c["status"] == "completed" for c in claims)
         rec["ok"] = ok
         results.append(rec)
         if not ok:
             failures.append(rec)
         shutil.rmtree(out, ignore_errors=True)
     n_run = sum(r["when"] == "running" for r in results)
-    figure = (f"{n_run} SIGINT/SIGTERM mid-run: {n_run - sum(f['when'] == 'running' for f in failures)} exited 130 with "
+    figure = (f"{n_run} SIGINT/SIGTERM mid-run: {n_run - sum(f['when'] == 'running' for f in failures)} exited 130 / 143 with "
               f"a finished log, run record status interrupted naming the signal, last row within 1 ms of t_end; "
               f"{len(results) - n_run} during start-up: no log claiming success")
     return _result("signals", not failures, figure, trials=results, failures=failures)

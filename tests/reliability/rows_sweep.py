@@ -559,10 +559,11 @@ def row_sweep_signals(workdir: Path, n: int = 20, seed: int = 0) -> dict:
     for r in trials:
         by.setdefault(r["exit"], 0)
         by[r["exit"]] += 1
+    exits = ", ".join(f"{k}: {v}" for k, v in sorted(by.items(), key=lambda kv: str(kv[0])))
+    if any(isinstance(k, int) and k < 0 for k in by):
+        exits += " (negative: ended by the signal itself, before harness.cli was read or as the interpreter exited)"
     figure = (f"{n} signalled sweeps (seed {seed}; SIGINT/SIGTERM to pid or group, at start-up / mid-sweep / near "
-              f"the end, {sum(r['twice'] for r in trials)} signalled twice): exits "
-              f"{', '.join(f'{k}: {v}' for k, v in sorted(by.items(), key=lambda kv: str(kv[0])))}"
-              f"{' (negative: ended by the signal itself, before harness.cli was read or as the interpreter exited)' if any(isinstance(k, int) and k < 0 for k in by) else ''}; "
+              f"the end, {sum(r['twice'] for r in trials)} signalled twice): exits {exits}; "
               f"{n - len(failures)} with every finished run's row kept, no process left and a rerun that finished; "
               f"{len(failures)} wrong ({time.perf_counter() - t0:.0f} s)")
     return _result("sweep-signals", not failures, figure, trials=trials, failures=failures)
