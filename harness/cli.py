@@ -1,7 +1,7 @@
 """Command-line interface: ``harness <command>`` (also ``python -m harness``).
 
-Exit codes: 0 success, 1 a check failed or a run diverged, 2 bad input, 130 interrupted
-(SIGINT), 143 terminated (SIGTERM).
+Exit codes: 0 success; 1 a check failed, or harness run's run diverged or hit a boundary, or a
+sweep's run produced no row; 2 bad input; 130 interrupted (SIGINT), 143 terminated (SIGTERM).
 Bad input is reported in one line on stderr, never as a traceback.
 """
 
@@ -534,6 +534,7 @@ def _checked_stdout():
 def main(argv=None) -> int:
     """Runs one command; SIGINT and SIGTERM are interrupts (``harness.signals``): 130 or 143."""
     mark = signals.mark()
+    signals.quiet_exit()
     with signals.raising():
         parser = build_parser()
         args = parser.parse_args(argv)

@@ -121,6 +121,31 @@ def shield_forkserver() -> None:
             signal.signal(sig, signal.SIG_IGN)
 
 
+_QUIET_EXIT: list = []
+
+
+def quiet_exit() -> None:
+    """Registers (once) an exit hook that ignores SIGINT and SIGTERM while the interpreter exits.
+
+    By then the command is done, its output out and its exit code set; the interpreter's own
+    tear-down takes moments during which its handlers are gone, and a stop signal (a second
+    Ctrl-C, ``timeout`` firing as the command ends) would only replace that exit code with death
+    by the signal. An exit hook runs before the interpreter resets its signal handlers, and an
+    ignored signal stays ignored through that reset.
+    """
+    if _QUIET_EXIT:
+        return
+    import atexit
+
+    def quiet():
+        for sig in STOP_SIGNALS:
+            with contextlib.suppress(ValueError, OSError):
+                signal.signal(sig, signal.SIG_IGN)
+
+    atexit.register(quiet)
+    _QUIET_EXIT.append(quiet)
+
+
 def forward(pids, signum: int = signal.SIGINT) -> None:
     """Sends ``signum`` to each process id (those gone already are skipped)."""
     for pid in pids:

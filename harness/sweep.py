@@ -690,31 +690,6 @@ def default_out(spec: sweepspec.SweepSpec) -> Path:
     return runlog.default_dir() / "sweeps" / spec.name
 
 
-_QUIET_EXIT = []
-
-
-def _ignore_stop_signals_at_exit() -> None:
-    """Registers (once) an exit hook that ignores SIGINT and SIGTERM while the interpreter exits.
-
-    By then the command is done, its summary out and its exit code set; the interpreter's own
-    tear-down takes moments during which its handlers are gone, and a stop signal (a second
-    Ctrl-C, ``timeout`` firing as the sweep ends) would only replace that exit code with death
-    by the signal. An exit hook runs before the interpreter resets its signal handlers, and an
-    ignored signal stays ignored through that reset.
-    """
-    if _QUIET_EXIT:
-        return
-    import atexit
-
-    def quiet():
-        for sig in signals.STOP_SIGNALS:
-            with contextlib.suppress(ValueError, OSError):
-                signal.signal(sig, signal.SIG_IGN)
-
-    atexit.register(quiet)
-    _QUIET_EXIT.append(quiet)
-
-
 def cli_main(args) -> int:
     """``harness sweep``: prints a summary (or ``--json``).
 
@@ -726,7 +701,6 @@ def cli_main(args) -> int:
     """
     import json
 
-    _ignore_stop_signals_at_exit()
     if args.workers is not None:
         sweepspec.check_workers(args.workers, "--workers")  # before reading anything: a typo is a typo
     spec = sweepspec.load(args.spec)
