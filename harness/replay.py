@@ -112,9 +112,18 @@ class _Comparison:
         if logged.shape != new.shape:
             self.identical = False
             self.worst = math.inf
-            self.problems.append(f"{what}: shape {logged.shape} in the log, {new.shape} in the re-run")
-            return {"max_abs_diff": math.inf, "relative": math.inf, "identical": False,
-                    "note": f"shape {logged.shape} logged, {new.shape} now"}
+            note = f"shape {logged.shape} in the log, {new.shape} in the re-run"
+            if logged.ndim and new.ndim and logged.shape[1:] == new.shape[1:]:
+                # rows missing or extra: the rows both have are still compared, so a salvaged
+                # prefix shows whether what survived is genuine
+                n = min(len(logged), len(new))
+                note = f"{len(logged)} rows in the log, {len(new)} in the re-run"
+                head = self.arrays(f"{what}[:{n}]", logged[:n], new[:n])
+                self.problems.append(f"{what}: {note}")
+                return {**head, "max_abs_diff": math.inf, "relative": math.inf, "identical": False,
+                        "note": note, "common_rows_identical": head["identical"]}
+            self.problems.append(f"{what}: {note}")
+            return {"max_abs_diff": math.inf, "relative": math.inf, "identical": False, "note": note}
         self.values += logged.size
         same = bool(np.array_equal(new, logged, equal_nan=True))
         self.identical &= same

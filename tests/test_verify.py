@@ -69,8 +69,10 @@ def test_cli_names_what_is_wrong(log, tmp_path):
     assert "nothing was compared" in proc.stdout
 
 
-def test_a_salvaged_log_never_passes(log, tmp_path):
+def test_a_salvaged_log_never_passes(tmp_path):
     """A truncated log recovered without its run record: its rows are genuine but its end unknown."""
+    sc = scenario.load("arm-nfctsm-disturbed", duration=1.2)  # several 0.5 s flush windows
+    log = Path(runner.run(sc, "engine", out_dir=tmp_path).log)
     cut = tmp_path / "cut.mcap"
     blob = log.read_bytes()
     cut.write_bytes(blob[: len(blob) * 2 // 3])
@@ -78,6 +80,10 @@ def test_a_salvaged_log_never_passes(log, tmp_path):
     recover(cut, salvaged)
     v = replay.verify(salvaged)
     assert not v["passed"] and any("no run record" in p for p in v["problems"])
+    # the rows that survived are still compared, and are the run's own
+    q = v["channels"]["/state"]["q"]
+    assert q["common_rows_identical"] and "rows in the log" in q["note"]
+    assert not any(p.startswith("/state.q[:") for p in v["problems"])
 
 
 def test_a_log_from_before_simulation_seed_was_removed_verifies_with_a_note(log, tmp_path):
