@@ -379,7 +379,7 @@ def _format_run(r) -> str:
              f"  final |e| (10 %)   {', '.join(f'{x:.3e}' for x in m['final_abs_error'])}",
              f"  band violations    {c['violations']} (time {', '.join(f'{x:.3g}' for x in c['violation_time'])} s, "
              f"first {c['first_violation']}), min margin {', '.join(f'{x:.3e}' for x in c['min_margin'])}",
-             f"  settling time      {m['settling_time']}",
+             f"  settling time      {', '.join('not settled' if x is None else f'{x:.4g} s' for x in m['settling_time'])}",
              f"  peak |u|           {m['peak_abs_u']:.4g}",
              f"  control energy     {m['control_energy']:.4g}",
              f"  total variation u  {m['total_variation_u']:.4g}",

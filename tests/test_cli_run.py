@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from conftest import run_cli
@@ -150,3 +151,17 @@ def test_run_says_when_the_engine_stops_before_the_duration():
     assert "not a whole number" in note and "0.0016 s" in note
     out = json.loads(run_cli(*args, "--json").stdout)
     assert out["t_end"] == 0.001 and out["duration"] == 0.0016 and len(out["notes"]) == 1
+
+
+def test_text_output_formats_settling_times():
+    """It printed the raw list: '[np.float64(0.3573), None]' (issue #17's text-output list)."""
+    from harness import cli
+    from harness.runner import RunResult
+
+    m = {"constraint": {"violations": [0], "violation_time": [0.0], "first_violation": None, "min_margin": [0.1]},
+         "max_abs_error": [0.1], "final_abs_error": [0.01], "settling_time": [np.float64(0.35734), None],
+         "peak_abs_u": 1.0, "control_energy": 1.0, "total_variation_u": 1.0, "wall_time": 1.0,
+         "steps_per_second": 1.0, "steps_kind": "physics steps"}
+    r = RunResult("x", "engine", "completed", "", 1.0, 1, 1.0, m, {}, None, np.zeros((0, 1)), [])
+    line = next(ln for ln in cli._format_run(r).splitlines() if "settling" in ln)
+    assert line.split(None, 2)[2] == "0.3573 s, not settled"
