@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from conftest import ROOT, run_cli
+from procs import live_in_session, wait_until_gone
 from harness import cli, signals, sweep, sweepspec, sweeptable
 from harness.errors import InputError
 
@@ -178,28 +179,6 @@ def test_tls_with_certificates_in_dask_configuration_connects(tmp_path):
 
 
 # --- 2, 3. stop signals --------------------------------------------------------------------------------
-
-def live_in_session(sid: int) -> list[str]:
-    """Processes of session ``sid`` that still run (zombies are dead: only not yet reaped)."""
-    left = []
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
-        with contextlib.suppress(OSError):
-            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-            if int(fields[3]) == sid and fields[0] != "Z":
-                left.append(f"{pid} {Path(f'/proc/{pid}/cmdline').read_text().replace(chr(0), ' ')[:120]}")
-    return left
-
-
-def wait_until_gone(sid: int, timeout: float = 15.0) -> list[str]:
-    """What is left of a session once its leader exited; the forkserver and the resource tracker
-    end when their pipes from the leader close, a moment after it."""
-    deadline = time.monotonic() + timeout
-    while (left := live_in_session(sid)) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    return left
-
 
 def start_sweep(spec_path: Path, out: Path, workers: int = 2) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "harness", "sweep", str(spec_path), "--out", str(out), "--workers",

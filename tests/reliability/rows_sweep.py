@@ -36,6 +36,12 @@ import sys
 import time
 from pathlib import Path
 
+TESTS = Path(__file__).resolve().parents[1]
+if str(TESTS) not in sys.path:
+    sys.path.insert(0, str(TESTS))
+
+import procs  # noqa: E402
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -431,19 +437,6 @@ plots = false
 N_SIGNAL_RUNS = 8
 
 
-def _live_in_session(sid: int) -> list[str]:
-    """Processes of session ``sid`` still running (zombies are dead, only not reaped yet)."""
-    left = []
-    for pid in os.listdir("/proc"):
-        if not pid.isdigit():
-            continue
-        with contextlib.suppress(OSError):
-            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-            if int(fields[3]) == sid and fields[0] != "Z":
-                left.append(f"{pid} {Path(f'/proc/{pid}/cmdline').read_text().replace(chr(0), ' ')[:100]}")
-    return left
-
-
 def _finished_without_row(out: Path) -> list[str]:
     from harness.errors import LogError
     from harness.mcaplog import read_summary
@@ -513,9 +506,7 @@ def row_sweep_signals(workdir: Path, n: int = 20, seed: int = 0) -> dict:
         except subprocess.TimeoutExpired:
             proc.kill()
             stdout, stderr = proc.communicate()
-        end = time.monotonic() + 15
-        while (left := _live_in_session(proc.pid)) and time.monotonic() < end:
-            time.sleep(0.1)
+        left = procs.wait_until_gone(proc.pid)
         code = proc.returncode
         rows = _rows(out) if (out / "results.jsonl").is_file() else []
         done = {r["key"] for r in rows if r.get("final", True)}
