@@ -533,13 +533,14 @@ def _checked_stdout():
 
 def main(argv=None) -> int:
     """Runs one command; SIGINT and SIGTERM are interrupts (``harness.signals``): 130 or 143."""
-    mark = signals.mark()
     signals.quiet_exit()
-    with signals.raising():
+    with signals.command() as scope:
         parser = build_parser()
         args = parser.parse_args(argv)
         try:
             with _checked_stdout():
+                # A signal whose KeyboardInterrupt someone swallowed has latched (signals.command):
+                # every run started after it starts stopped and the command exits 130 / 143.
                 return args.func(args)
         except KeyboardInterrupt:
             return _interrupted()
@@ -547,7 +548,7 @@ def main(argv=None) -> int:
             # A KeyboardInterrupt raised inside an extension module's initialization comes out
             # as another exception (pybind11: ``ImportError: initialization failed``; a Ctrl-C
             # during harness run's lazy ``import mujoco``): still an interrupt.
-            if signals.received_since(mark):
+            if scope.received:
                 return _interrupted()
             if isinstance(exc, HarnessError):
                 print(f"harness: error: {exc}", file=sys.stderr)

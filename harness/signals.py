@@ -7,6 +7,7 @@ the signal here, so the exit code says which one came whatever caught it:
 - :func:`note` records a received stop signal; :func:`exit_code` maps the latest to 130
   (SIGINT) or 143 (SIGTERM); :func:`received_since` tells a caller whether one came during
   its own call.
+- :func:`command` is one CLI command's scope: :func:`raising` plus the latch below.
 - :func:`raising` installs, for both signals, a handler that notes the signal and raises
   ``KeyboardInterrupt``: Python's own SIGINT behaviour, extended to SIGTERM (whose default
   would end the process at once: no log finished, no child stopped, no row kept).
@@ -30,7 +31,9 @@ EXIT_CODES = {"SIGINT": 130, "SIGTERM": 143}
 """128 + the signal number, the shell's convention for a process ended by that signal."""
 
 _received: list[str] = []
-_latch = False
+_latch_from: int | None = None
+"""Where the latch starts (an index into ``_received``): a stop signal noted from there on makes
+every later run start stopped (:func:`latched`). None: no latch (a library caller's process)."""
 
 
 def note(signum: int) -> str:
@@ -86,15 +89,50 @@ def last() -> int:
 def stop_workers_on_signal() -> None:
     """A pool worker's initializer: SIGINT and SIGTERM are noted (a run in flight sees them
     through its own handler, ``runner.Interrupt``) and latch: later runs start stopped."""
-    global _latch
-    _latch = True
+    global _latch_from
+    _latch_from = 0
     for sig in STOP_SIGNALS:
         signal.signal(sig, lambda signum, _frame: note(signum))
 
 
+@contextlib.contextmanager
+def command():
+    """One command of the CLI: within, stop signals raise KeyboardInterrupt (:func:`raising`)
+    and latch (:func:`latched`), and the block's ``received`` list holds those noted within it.
+
+    The latch is what makes a stop signal final even where its KeyboardInterrupt never reaches
+    the command: third-party code swallows it (an optional import wrapped in ``except
+    ImportError``, which is what a pybind11 module's interrupted initialization raises), and the
+    command would go on to run to the end and exit 0. The signal is noted all the same, so the
+    next run starts stopped (status interrupted: exit 130 / 143). Work that ran to its end
+    despite the signal is complete, and its exit code says so.
+    """
+    global _latch_from
+    before, start = _latch_from, mark()
+    _latch_from = start if before is None else before
+    scope = _Scope(start)
+    try:
+        with raising():
+            yield scope
+    finally:
+        _latch_from = before
+
+
+class _Scope:
+    def __init__(self, start: int):
+        self._start = start
+
+    @property
+    def received(self) -> list[str]:
+        return received_since(self._start)
+
+
 def latched() -> str | None:
-    """In a worker (``stop_workers_on_signal``) that got a stop signal: its name; else None."""
-    return _received[0] if _latch and _received else None
+    """Within a worker (``stop_workers_on_signal``) or a CLI command (:func:`command`) that got a
+    stop signal: the first one's name; else None (the process is not told to stop)."""
+    if _latch_from is None or len(_received) <= _latch_from:
+        return None
+    return _received[_latch_from]
 
 
 def in_forkserver() -> bool:

@@ -33,3 +33,32 @@ def test_a_worker_told_to_stop_starts_its_next_run_stopped():
     proc = subprocess.run([sys.executable, "-c", WORKER], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["interrupted", "SIGTERM", "True"]
+
+
+SWALLOWED = """
+import os, signal, sys, time
+from harness import cli, runner
+plants = runner.plants
+def swallowing(*args, **kwargs):
+    # Third-party code that swallows the KeyboardInterrupt: an optional import wrapped in
+    # `except ImportError`, which is what an interrupted pybind11 module initialization raises.
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1)
+    except KeyboardInterrupt:
+        pass
+    return plants(*args, **kwargs)
+runner.plants = swallowing
+sys.exit(cli.main(["run", "arm-computed-torque", "--duration", "30", "--out", sys.argv[1]]))
+"""
+
+
+def test_a_swallowed_interrupt_still_stops_the_command(tmp_path):
+    from harness.mcaplog import read_log
+
+    proc = subprocess.run([sys.executable, "-c", SWALLOWED, str(tmp_path)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 130, (proc.returncode, proc.stderr[-500:])
+    (log,) = tmp_path.glob("*.mcap")
+    run = read_log(log).metadata["run"]
+    assert run["status"] == "interrupted" and "SIGINT" in run["message"] and run["t_end"] < 1.0

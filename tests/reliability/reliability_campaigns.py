@@ -731,7 +731,8 @@ def row_signals(workdir: Path, trials: int = 3, seed: int = 0) -> dict:
     """SIGINT and SIGTERM to ``harness run`` at random points (after the log exists): exit 130 or
     143 (harness.signals.EXIT_CODES),
     finished log (read_log), run record status interrupted naming the signal, t_end consistent
-    with the last logged row; a signal during start-up leaves no log claiming anything."""
+    with the last logged row; a signal during start-up leaves no log claiming anything and exits
+    130 / 143 (or dies of it, or, before any harness code ran, Python's own exit 1)."""
     from harness.mcaplog import read_log
     from harness.signals import EXIT_CODES
 
@@ -773,7 +774,12 @@ def row_signals(workdir: Path, trials: int = 3, seed: int = 0) -> dict:
         else:
             claims = rl.log_claims(out)
             rec["logs"] = claims
-            ok = proc.returncode in (EXIT_CODES[sig.name], -sig) and not any(c["status"] == "completed" for c in claims)
+            # Before the interpreter has run any harness code (site, runpy) a SIGINT ends it with
+            # Python's own KeyboardInterrupt traceback and exit 1: no frame of the harness in it.
+            before_harness = (sig == signal.SIGINT and proc.returncode == 1
+                              and stderr.rstrip().endswith("KeyboardInterrupt") and "harness" not in stderr)
+            ok = ((proc.returncode in (EXIT_CODES[sig.name], -sig) or before_harness)
+                  and not any(c["status"] == "completed" for c in claims))
         rec["ok"] = ok
         results.append(rec)
         if not ok:
