@@ -1,6 +1,6 @@
 """Benchmark: the batched engine backend against bare ``mujoco.batch`` stepping of the same batch.
 
-Target (issue 6): per simulation step, a batched sweep (``harness.batch_backend.run_batch``:
+Target (issue 6): per simulation step, a batched sweep (``el_harness.sim.batch_backend.run_batch``:
 disturbance, controller, checks, metrics and log rows of every simulation, then ``Batch.step``)
 costs at most 1.2x stepping the same ``mujoco.batch.Batch`` (same model, timestep, integrator,
 nsim, threads, persistent mode: by default one MjData per thread, as the sweep and
@@ -10,7 +10,7 @@ process, ``--repeat`` pairs; the figure is the median of the pairs' ratios (the 
 speed drifts by several per cent between runs, which a ratio of two separate best-ofs picks up),
 and the ratio of the best of each is printed too; setup (compiling the model, making the batch)
 is outside the timings. The target ratio is measured as the harness runs, with MuJoCo's
-profiling timers off on both sides (``harness.capi.engine_timers_off``); the same pair with the
+profiling timers off on both sides (``el_harness.sim.capi.engine_timers_off``); the same pair with the
 bindings' default timer on both sides is printed too, since that timer is a third of a step
 here.
 
@@ -40,9 +40,9 @@ import mujoco.batch
 import numpy as np
 from numba import njit
 
-from controllers.kernels import law_time
-from harness import batch_backend, capi, closedloop as cl, runner, scenario
-from harness.views import borrow, row
+from el_harness.controllers.kernels import law_time
+from el_harness.sim import batch_backend, capi, closedloop as cl, runner, scenario
+from el_harness.sim.views import borrow, row
 
 
 @njit(cache=True, error_model="numpy")
@@ -50,7 +50,7 @@ def _controller_only(nstep, h, K, model_id, mpar, law_id, lpar, ref, noise, u_ma
                      per, glob, rho_T, t_final, work):
     """The law's arithmetic per simulation at every control step (step % K == 0), without the engine.
 
-    Every array is a borrowed view (``harness.views``), as in ``batch_backend.pre_step``, so
+    Every array is a borrowed view (``el_harness.sim.views``), as in ``batch_backend.pre_step``, so
     this times the arithmetic, not numba's reference counting; ``work`` is the caller's scratch.
     """
     nsim = qpos.shape[0]
@@ -151,7 +151,7 @@ def main():
         # MuJoCo as the bindings ship it: a profiling clock read at every engine stage.
         with capi.engine_timers_kept():
             pairs["on"].append(pair(k))
-        # As the harness runs: MuJoCo's profiling timers off (harness.capi.engine_timers_off).
+        # As the harness runs: MuJoCo's profiling timers off (el_harness.sim.capi.engine_timers_off).
         with capi.engine_timers_off():
             pairs["off"].append(pair(k))
             engine_share.append((in_step[0], pairs["off"][-1][1]))

@@ -4,7 +4,7 @@ Target (issue 2): the whole state-based cross-check (sampling, engine loop, anal
 the four comparisons with their negative controls, SPD and skew checks) costs at most 1.5x
 a bare loop making the same ``mj_forward``/``mj_inverse`` calls on the same states.
 Both are timed back to back in this process, best of ``--repeat``, with MuJoCo's profiling
-timer off as ``harness validate`` runs (``harness.capi.engine_timers_off``); prints both and
+timer off as ``harness validate`` runs (``el_harness.sim.capi.engine_timers_off``); prints both and
 the ratio.
 Also prints the same calls in a compiled loop (MuJoCo's cost with no Python at all), since
 the cross-check's own engine loop is compiled.
@@ -20,8 +20,9 @@ import time
 import mujoco
 from numba import njit
 
-from harness import capi, crosscheck, identities
-from harness.plant import load_plant
+from el_harness.sim import capi
+from el_harness.validate import crosscheck, identities
+from el_harness.sim.plant import load_plant
 
 
 def bare_loop(plant, qpos, qvel, qacc):

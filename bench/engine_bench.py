@@ -4,7 +4,7 @@ Target (issue 3): controller + ``mj_step`` + bookkeeping (checks, metrics, log r
 most 1.5x a bare Python loop ``for _ in range(n): mujoco.mj_step(model, data)`` on the same
 compiled model (same integrator and timestep). Both are timed back to back in this process
 (best of ``--repeat``), both with MuJoCo's profiling timers off as the harness runs
-(``harness.capi.engine_timers_off``); prints both rates and the ratio, and the bare loop
+(``el_harness.sim.capi.engine_timers_off``); prints both rates and the ratio, and the bare loop
 with the bindings' default timer for reference. Also prints the same bare loop
 compiled (MuJoCo's cost with no Python at all), since the closed loop itself is compiled.
 
@@ -20,7 +20,7 @@ import time
 import mujoco
 from numba import njit
 
-from harness import capi, runner, scenario
+from el_harness.sim import capi, runner, scenario
 
 
 @njit(cache=True)
@@ -43,7 +43,7 @@ def main():
     model = true.model
     best_bare = best_loop = best_comp = best_timed = float("inf")
     for _ in range(args.repeat):
-        # The harness runs with MuJoCo's profiling timers off (harness.capi.engine_timers_off),
+        # The harness runs with MuJoCo's profiling timers off (el_harness.sim.capi.engine_timers_off),
         # so the baselines are timed the same way; the bindings' default is printed too.
         data = mujoco.MjData(model)
         t0 = time.perf_counter()

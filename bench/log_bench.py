@@ -1,4 +1,4 @@
-"""Benchmark: writing and reading run logs (harness.mcaplog) against their targets.
+"""Benchmark: writing and reading run logs (el_harness.log) against their targets.
 
 Targets (log issue): loading a 20 s, 1 kHz log with the runner's five channels back into
 arrays takes at most 1 s; writing it runs at >= 100k messages/s end to end (open, every
@@ -29,7 +29,7 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from harness.mcaplog import RunLogWriter, read_log, read_summary
+from el_harness.log import RunLogWriter, read_log, read_summary
 
 CHANNELS = {
     "/state": {"q": 2, "qvel": 2},

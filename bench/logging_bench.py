@@ -14,7 +14,7 @@ import dataclasses
 import tempfile
 import time
 
-from harness import runner, scenario
+from el_harness.sim import runner, scenario
 
 
 def main():

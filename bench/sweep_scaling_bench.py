@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from harness import sweep, sweepspec
+from el_harness.sweep import execute as sweep, spec as sweepspec
 
 ROOT = Path(__file__).resolve().parents[1]
 

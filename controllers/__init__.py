@@ -3,19 +3,19 @@
 
 from __future__ import annotations
 
-import harness._numba_cache  # noqa: F401  (before numba: source-keyed kernel cache)
+import el_harness._numba_cache  # noqa: F401  (before numba: source-keyed kernel cache)
 
 import importlib
 from types import ModuleType
 
-from harness.errors import InputError
+from el_harness.errors import InputError
 
 LAWS = {
-    "nfctsm": "controllers.nfctsm",
-    "funnel-blr2018": "controllers.funnel_blr2018",
-    "funnel-bir2021": "controllers.funnel_bir2021",
-    "funnel-hackl2013": "controllers.funnel_hackl2013",
-    "computed-torque": "controllers.computed_torque",
+    "nfctsm": "el_harness.controllers.nfctsm",
+    "funnel-blr2018": "el_harness.controllers.funnel_blr2018",
+    "funnel-bir2021": "el_harness.controllers.funnel_bir2021",
+    "funnel-hackl2013": "el_harness.controllers.funnel_hackl2013",
+    "computed-torque": "el_harness.controllers.computed_torque",
 }
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from controllers.base import check_range, positive
+from el_harness.controllers.base import check_range, positive
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

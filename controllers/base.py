@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from harness.errors import InvalidParameter
+from el_harness.errors import InvalidParameter
 
 
 def _numbers(name: str, value, per_output: bool) -> np.ndarray:

@@ -14,9 +14,9 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from controllers.band import BandParams
-from controllers.base import no_initial_state, no_state_names, no_state_size, per_output, positive
-from controllers.performance import rho
+from el_harness.controllers.band import BandParams
+from el_harness.controllers.base import no_initial_state, no_state_names, no_state_size, per_output, positive
+from el_harness.controllers.performance import rho
 
 LAW_ID = 4
 NAME = "computed-torque"

@@ -14,9 +14,9 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from controllers.band import BandParams
-from controllers.base import no_initial_state, no_state_names, no_state_size, positive
-from controllers.performance import psi, rho
+from el_harness.controllers.band import BandParams
+from el_harness.controllers.base import no_initial_state, no_state_names, no_state_size, positive
+from el_harness.controllers.performance import psi, rho
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -34,7 +34,7 @@ class FunnelParams(BandParams):
         positive("psi0", self.psi0)
         positive("psi_inf", self.psi_inf)
         if not self.psi_inf <= self.psi0:
-            from harness.errors import InvalidParameter
+            from el_harness.errors import InvalidParameter
 
             raise InvalidParameter(f"psi_inf must not exceed psi0 (psi_inf = {self.psi_inf!r}, psi0 = {self.psi0!r})")
         positive("decay", self.decay)

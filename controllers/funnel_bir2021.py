@@ -14,8 +14,8 @@ import dataclasses
 
 from numba import njit
 
-from controllers import funnel
-from controllers.funnel import FunnelParams, alpha_gain, norm2
+from el_harness.controllers import funnel
+from el_harness.controllers.funnel import FunnelParams, alpha_gain, norm2
 
 LAW_ID = 2
 NAME = "funnel-bir2021"

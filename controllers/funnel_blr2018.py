@@ -16,8 +16,8 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from controllers import funnel
-from controllers.funnel import FunnelParams, alpha_gain, norm2
+from el_harness.controllers import funnel
+from el_harness.controllers.funnel import FunnelParams, alpha_gain, norm2
 
 LAW_ID = 1
 NAME = "funnel-blr2018"

@@ -17,8 +17,8 @@ import math
 
 from numba import njit
 
-from controllers import funnel
-from controllers.funnel import FunnelParams, alpha_gain, norm2
+from el_harness.controllers import funnel
+from el_harness.controllers.funnel import FunnelParams, alpha_gain, norm2
 
 LAW_ID = 3
 NAME = "funnel-hackl2013"
@@ -33,7 +33,7 @@ class Params(FunnelParams):
 
     def __post_init__(self):
         super().__post_init__()
-        from controllers.base import positive
+        from el_harness.controllers.base import positive
 
         positive("psi1_scale", self.psi1_scale)
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from controllers import computed_torque, funnel_bir2021, funnel_blr2018, funnel_hackl2013, nfctsm
+from el_harness.controllers import computed_torque, funnel_bir2021, funnel_blr2018, funnel_hackl2013, nfctsm
 
 
 @njit(cache=True, inline="always", error_model="numpy")

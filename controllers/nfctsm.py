@@ -31,9 +31,9 @@ import math
 import numpy as np
 from numba import njit
 
-from controllers.band import BandParams
-from controllers.base import check_range, per_output, positive
-from controllers.performance import rho
+from el_harness.controllers.band import BandParams
+from el_harness.controllers.base import check_range, per_output, positive
+from el_harness.controllers.performance import rho
 
 LAW_ID = 0
 NAME = "nfctsm"
@@ -74,7 +74,7 @@ class Params(BandParams):
             positive(name, getattr(self, name))
         self._check_band()
         if self.variant not in VARIANTS:
-            from harness.errors import InvalidParameter
+            from el_harness.errors import InvalidParameter
 
             raise InvalidParameter(f"variant must be one of {VARIANTS}, got {self.variant!r}")
 

@@ -7,7 +7,7 @@ stale kernel would run silently. Keying the whole cache on every source file of
 Imported first by each package, before numba is.
 
 ``sources_sha256`` is that hash, and the one place that says which files are "the harness's
-sources": a resumed sweep keys its rows on it too (``harness.sweepspec.run_key``), so a file
+sources": a resumed sweep keys its rows on it too (``el_harness.sweep.spec.run_key``), so a file
 that can change a run's result (added here, for the cache's sake or the results') can never
 leave a stale kernel or a stale row behind.
 """

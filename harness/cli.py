@@ -14,8 +14,8 @@ import math
 import os
 import sys
 
-from harness import signals
-from harness.errors import HarnessError, InputError, OutputError
+from el_harness import signals
+from el_harness.errors import HarnessError, InputError, OutputError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -132,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sw = sub.add_parser("sweep", help="run every point of a sweep file in parallel (local pool or Dask)",
                         description="Run the product of a sweep file's varied parameters (TOML, see "
-                                    "harness/sweepspec.py) on a local process pool or a Dask cluster; every run "
+                                    "harness/sweep/spec.py) on a local process pool or a Dask cluster; every run "
                                     "logs to MCAP, the table goes to OUT/results.csv and OUT/results.jsonl, "
                                     "figures to OUT/plots. Rerunning with the same --out resumes.")
     sw.add_argument("spec", help="sweep file (TOML)")
@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_sweep(args) -> int:
-    from harness.sweep import cli_main
+    from el_harness.sweep.execute import cli_main
 
     return cli_main(args)
 
@@ -155,17 +155,17 @@ def cmd_sweep(args) -> int:
 def cmd_replay(args) -> int:
     from pathlib import Path
 
-    from harness import replay
-    from harness.errors import LogError
+    from el_harness import replay
+    from el_harness.errors import LogError
 
     path = Path(args.log)
     if not path.is_file():
         raise LogError(f"log not found: {path}")
     out = {"summary": replay.summary(path)}
     if args.plot:
-        from harness import plots
-        from harness.mcaplog import read_log
-        from harness.safeout import output_dir
+        from el_harness import plots
+        from el_harness.log import read_log
+        from el_harness.safeout import output_dir
 
         data = read_log(path)
         plots.check_channels(data.channels)
@@ -236,9 +236,9 @@ def _metrics_line(m: dict) -> str:
 def cmd_reproduce(args) -> int:
     from pathlib import Path
 
-    from harness import reproduce
+    from el_harness.reproduce import plan as reproduce
 
-    from harness.safeout import output_dir
+    from el_harness.safeout import output_dir
 
     out_dir = output_dir(args.out)
     update, done = _progress_printer()
@@ -262,8 +262,8 @@ def cmd_reproduce(args) -> int:
 def cmd_recover(args) -> int:
     from pathlib import Path
 
-    from harness.errors import LogError
-    from harness.mcaplog import recover
+    from el_harness.errors import LogError
+    from el_harness.log import recover
 
     src, dst = Path(args.input), Path(args.output)
     if not src.is_file():
@@ -283,7 +283,7 @@ def cmd_recover(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from harness import scenario
+    from el_harness.sim import scenario
 
     rows = []
     for name, path in scenario.registered().items():
@@ -326,7 +326,7 @@ def _progress_printer():
 
 
 def cmd_run(args) -> int:
-    from harness import runner, scenario
+    from el_harness.sim import runner, scenario
 
     if args.backend not in runner.BACKENDS:
         raise InputError(f"unknown backend {args.backend!r} (known: {', '.join(runner.BACKENDS)})")
@@ -342,7 +342,7 @@ def cmd_run(args) -> int:
             print(scenario.to_toml(sc.config), end="")
         return 0
     if args.find_max_period:
-        from harness import periods
+        from el_harness.sim import periods
 
         res = periods.find_max_period(sc, *(args.period_bounds or periods.DEFAULT_BOUNDS))
         if args.json:
@@ -391,9 +391,9 @@ def _format_run(r) -> str:
 
 
 def cmd_validate(args) -> int:
-    import models
-    from harness.plant import load_plant
-    from harness.validate import validate_plant
+    from el_harness import models
+    from el_harness.sim.plant import load_plant
+    from el_harness.validate import validate_plant
 
     names = models.NAMES if args.model == "all" else (args.model,)
     if args.model != "all":
@@ -423,7 +423,7 @@ def _versions() -> dict:
     import numpy
     import scipy
 
-    from harness import __version__
+    from el_harness import __version__
 
     return {"harness": __version__, "mujoco": mujoco.__version__, "numpy": numpy.__version__,
             "scipy": scipy.__version__, "python": platform.python_version()}
@@ -532,7 +532,7 @@ def _checked_stdout():
 
 
 def main(argv=None) -> int:
-    """Runs one command; SIGINT and SIGTERM are interrupts (``harness.signals``): 130 or 143."""
+    """Runs one command; SIGINT and SIGTERM are interrupts (``el_harness.signals``): 130 or 143."""
     signals.quiet_exit()
     with signals.command() as scope:
         parser = build_parser()

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import runlog
-from harness.errors import LogError
-from harness.logreader import SALVAGE_RECORD
-from harness.mcaplog import read_log, read_summary
+from el_harness.log import runlog
+from el_harness.errors import LogError
+from el_harness.log.reader import SALVAGE_RECORD
+from el_harness.log import read_log, read_summary
 
 CROSS_VERSION_TOLERANCE = 1e-6
 VERSION_KEYS = ("mujoco", "dm_control", "numpy", "scipy", "numba", "python", "platform")
@@ -66,7 +66,7 @@ def summary(path) -> dict:
 
 def _salvage_lines(record: dict) -> list[str]:
     """What a salvage record says is missing, one line each (the same lines ``recover`` printed)."""
-    from harness.logreader import Salvage
+    from el_harness.log.reader import Salvage
 
     try:
         gaps = {t: [tuple(g) for g in v] for t, v in record.get("gaps", {}).items()}
@@ -205,7 +205,7 @@ def verify(path) -> dict:
         ``channels`` (topic -> field -> largest difference); ``compared`` (values compared);
         ``versions_differ`` / ``harness_differs``; ``notes``.
     """
-    from harness import runner, scenario
+    from el_harness.sim import runner, scenario
 
     data = read_log(path)
     try:

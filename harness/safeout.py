@@ -19,7 +19,7 @@ Every command that writes a file a user named (``harness recover IN OUT`` and wh
 - Without ``force`` the temporary file is published with ``link`` (which fails if the output
   appeared meanwhile) instead of ``rename`` (which would replace it).
 
-Errors are one-line :class:`~harness.errors.InputError` (exit 2): the output is unusable.
+Errors are one-line :class:`~el_harness.errors.InputError` (exit 2): the output is unusable.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ import tempfile
 from collections.abc import Callable
 from typing import BinaryIO, TypeVar
 
-from harness.errors import InputError
+from el_harness.errors import InputError
 
 T = TypeVar("T")
 

@@ -3,22 +3,22 @@
 
 from __future__ import annotations
 
-import harness._numba_cache  # noqa: F401  (before numba: source-keyed kernel cache)
+import el_harness._numba_cache  # noqa: F401  (before numba: source-keyed kernel cache)
 
 import importlib
 from types import ModuleType
 
-from harness.errors import InputError
+from el_harness.errors import InputError
 
 NAMES = ("two_link_arm", "mass_on_car")
 
 
 def get(name: str) -> ModuleType:
-    """The analytic module of a registered model (``models.two_link_arm``, ...)."""
+    """The analytic module of a registered model (``el_harness.models.two_link_arm``, ...)."""
     if not isinstance(name, str) or name not in NAMES:
         import difflib
 
         near = difflib.get_close_matches(str(name), NAMES, n=1)
         hint = f"; did you mean {near[0]!r}?" if near else ""
         raise InputError(f"unknown model {name!r} (known: {', '.join(NAMES)}){hint}")
-    return importlib.import_module(f"models.{name}")
+    return importlib.import_module(f"el_harness.models.{name}")

@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from harness.errors import ModelError
+from el_harness.errors import ModelError
 
 # dm_control imports a GL backend at import time; the harness never renders.
 os.environ.setdefault("MUJOCO_GL", "disable")

@@ -27,8 +27,8 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from harness.errors import ModelError
-from models import base
+from el_harness.errors import ModelError
+from el_harness.models import base
 
 NAME = "mass_on_car"
 XML_PATH = base.MODELS_DIR / "mass_on_car.xml"

@@ -31,8 +31,8 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from harness.errors import ModelError
-from models import base
+from el_harness.errors import ModelError
+from el_harness.models import base
 
 NAME = "two_link_arm"
 XML_PATH = base.MODELS_DIR / "two_link_arm.xml"

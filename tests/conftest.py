@@ -24,19 +24,19 @@ def _log_dir(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def arm_plant():
-    from harness.plant import load_plant
+    from el_harness.sim.plant import load_plant
 
     return load_plant("two_link_arm")
 
 
 @pytest.fixture(scope="session")
 def car_plant():
-    from harness.plant import load_plant
+    from el_harness.sim.plant import load_plant
 
     return load_plant("mass_on_car")
 
 
 def run_cli(*args, timeout=300):
-    """Runs ``python -m harness ARGS`` in a subprocess; returns CompletedProcess."""
-    return subprocess.run([sys.executable, "-m", "harness", *args], cwd=ROOT, capture_output=True,
+    """Runs ``python -m el_harness ARGS`` in a subprocess; returns CompletedProcess."""
+    return subprocess.run([sys.executable, "-m", "el_harness", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)

@@ -1,7 +1,7 @@
 """Tampered run logs for the verification tests and the reliability campaign.
 
 Each tampering reads a real run log, changes one kind of thing and writes a *valid* MCAP
-(fresh CRCs, consistent summary) with :class:`~harness.mcaplog.RunLogWriter`, so that only
+(fresh CRCs, consistent summary) with :class:`~el_harness.log.RunLogWriter`, so that only
 ``replay --verify``'s comparison can catch it, never the reader's integrity checks.
 """
 
@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.mcaplog import LogData, RunLogWriter, read_log
+from el_harness.log import LogData, RunLogWriter, read_log
 
 LEVELS = {1: "DEBUG", 2: "INFO", 3: "WARNING", 4: "ERROR", 5: "FATAL"}
 DT = 1e-3

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from harness import accuracy
-from harness.plant import load_plant
+from el_harness.validate import accuracy
+from el_harness.sim.plant import load_plant
 
 LADDER = (1e-2, 5e-3, 2e-3, 1e-3)
 

@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness import batch_backend, runner, scenario
-from harness.mcaplog import read_log
+from el_harness.sim import batch_backend, runner, scenario
+from el_harness.log import read_log
 
 TIMING = ("wall_time", "steps_per_second")  # measured, not computed: the only metrics allowed to differ
 

@@ -4,7 +4,7 @@ import copy
 
 import pytest
 
-from harness import claims
+from el_harness.reproduce import claims
 
 
 def metrics(**over):

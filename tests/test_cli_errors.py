@@ -18,7 +18,7 @@ def test_closed_stdout_and_full_device():
                           capture_output=True, text=True)
     assert "Traceback" not in pipe.stderr and "Exception ignored" not in pipe.stderr, pipe.stderr
     with open("/dev/full", "w") as full:
-        proc = subprocess.run([sys.executable, "-m", "harness", "list"], cwd=ROOT, stdout=full,
+        proc = subprocess.run([sys.executable, "-m", "el_harness", "list"], cwd=ROOT, stdout=full,
                               stderr=subprocess.PIPE, text=True)
     assert one_line_error(proc) and "No space left on device" in proc.stderr
 
@@ -37,8 +37,8 @@ def test_bad_arguments_are_one_line(args, why):
 def test_replay_plot_into_a_file_or_without_tracking(tmp_path):
     sys.path.insert(0, str(ROOT / "tests"))
     import tamper
-    from harness import runner, scenario
-    from harness.mcaplog import read_log
+    from el_harness.sim import runner, scenario
+    from el_harness.log import read_log
 
     log = runner.run(scenario.load("arm-computed-torque", duration=0.02), "engine", out_dir=tmp_path).log
     (tmp_path / "afile").write_text("keep")

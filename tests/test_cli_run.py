@@ -106,7 +106,7 @@ def test_ctrl_c_that_became_another_exception_exits_130(monkeypatch, capsys):
     line; the same ImportError without a signal is still a traceback (not hidden as an interrupt)."""
     import signal
 
-    from harness import cli
+    from el_harness import cli
 
     monkeypatch.setattr(cli, "cmd_list", _import_interrupted_by_ctrl_c)
     assert cli.main(["list"]) == 130
@@ -126,8 +126,8 @@ def test_find_max_period_with_a_horizon_shorter_than_the_upper_bound_is_bad_inpu
 
 
 def test_a_probe_without_a_whole_period_in_the_horizon_never_counts_as_stable():
-    from harness import periods, scenario
-    from harness.errors import InputError
+    from el_harness.sim import periods, scenario
+    from el_harness.errors import InputError
 
     sc = scenario.load("arm-computed-torque", ["logging.enabled=false"], 1e-3)
     with pytest.raises(InputError, match="horizon 0.001 s"):
@@ -155,8 +155,8 @@ def test_run_says_when_the_engine_stops_before_the_duration():
 
 def test_text_output_formats_settling_times():
     """It printed the raw list: '[np.float64(0.3573), None]' (issue #17's text-output list)."""
-    from harness import cli
-    from harness.runner import RunResult
+    from el_harness import cli
+    from el_harness.sim.runner import RunResult
 
     m = {"constraint": {"violations": [0], "violation_time": [0.0], "first_violation": None, "min_margin": [0.1]},
          "max_abs_error": [0.1], "final_abs_error": [0.01], "settling_time": [np.float64(0.35734), None],

@@ -65,7 +65,7 @@ def test_malformed_mjcf_exits_2(tmp_path):
 
 
 def test_failing_check_exits_1(tmp_path):
-    from models import two_link_arm as arm
+    from el_harness.models import two_link_arm as arm
 
     path = tmp_path / "armature.xml"
     path.write_text(arm.XML_PATH.read_text().replace('armature="0"', 'armature="0.01"'))

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from harness import crosscheck
-from harness.errors import EngineError
-from harness.plant import load_plant
+from el_harness.validate import crosscheck
+from el_harness.errors import EngineError
+from el_harness.sim.plant import load_plant
 
 
 @pytest.fixture(scope="module", params=["two_link_arm", "mass_on_car"])
@@ -38,14 +38,14 @@ def test_dropping_the_tip_inertia_is_detected():
     s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, 100, 1))
     no_inertia = plant.params.replace(I1=0.0, I2=0.0)
     bad = crosscheck.analytic_terms(plant, no_inertia, s)["mass_matrix"]
-    from harness.checks import relative_errors
+    from el_harness.validate.checks import relative_errors
 
     _, rel = relative_errors(bad, s.M, crosscheck.FLOOR)
     assert rel > crosscheck.TOLERANCE
 
 
 def test_unmodelled_armature_fails_the_mass_matrix_check(tmp_path):
-    from models import two_link_arm as arm
+    from el_harness.models import two_link_arm as arm
 
     path = tmp_path / "armature.xml"
     path.write_text(arm.XML_PATH.read_text().replace('armature="0"', 'armature="0.01"'))
@@ -58,7 +58,7 @@ def test_unmodelled_armature_fails_the_mass_matrix_check(tmp_path):
 
 
 def test_non_finite_states_are_rejected_before_the_engine_sees_them():
-    from harness.errors import InputError
+    from el_harness.errors import InputError
 
     plant = load_plant("two_link_arm")
     q = np.array([[0.0, 0.0], [np.nan, 0.0]])
@@ -71,7 +71,7 @@ def test_non_finite_states_are_rejected_before_the_engine_sees_them():
 def test_engine_warning_becomes_an_error():
     """A huge acceleration in mj_inverse's state is a MuJoCo warning; the harness raises."""
     import mujoco
-    from harness import engine
+    from el_harness.sim import engine
 
     plant = load_plant("two_link_arm")
     data = mujoco.MjData(plant.model)
@@ -83,7 +83,7 @@ def test_engine_warning_becomes_an_error():
 
 
 def test_relative_error_floor():
-    from harness.checks import relative_errors
+    from el_harness.validate.checks import relative_errors
 
     a, r = relative_errors(np.array([[1e-12]]), np.array([[0.0]]), 1.0)
     assert a == 1e-12 and r == 1e-12

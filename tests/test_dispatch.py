@@ -5,12 +5,12 @@ without a branch is an error: once, the last branch ran computed torque for any 
 import numpy as np
 import pytest
 
-import controllers
-import models
-from controllers import kernels
-from harness import closedloop as cl
-from harness import scenario
-from harness.plant import load_plant
+from el_harness import controllers
+from el_harness import models
+from el_harness.controllers import kernels
+from el_harness.sim import closedloop as cl
+from el_harness.sim import scenario
+from el_harness.sim.plant import load_plant
 
 SCENARIO_OF_LAW = {}
 for name in scenario.registered():

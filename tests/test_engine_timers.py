@@ -1,4 +1,4 @@
-"""harness.capi.engine_timers_off: MuJoCo reads no clock inside, the caller's callback is back after.
+"""el_harness.sim.capi.engine_timers_off: MuJoCo reads no clock inside, the caller's callback is back after.
 
 The harness switches MuJoCo's profiling timer off for its own runs (a third of a step on the
 two-link arm). That must change no result, must not leak out of the harness's calls, and
@@ -13,8 +13,8 @@ import threading
 import mujoco
 import numpy as np
 
-from harness import capi, runner, scenario
-from harness.plant import load_plant
+from el_harness.sim import capi, runner, scenario
+from el_harness.sim.plant import load_plant
 
 
 def _timer_after_step() -> float:

@@ -2,8 +2,8 @@
 
 import pytest
 
-from harness import crosscheck, identities
-from harness.plant import load_plant
+from el_harness.validate import crosscheck, identities
+from el_harness.sim.plant import load_plant
 
 
 @pytest.fixture(scope="module", params=["two_link_arm", "mass_on_car"])
@@ -36,7 +36,7 @@ def test_power_balance(plant_samples):
 
 def test_power_balance_on_a_damped_arm_drops_the_damper():
     plant = load_plant("two_link_arm", mjcf_path=None)
-    from models import two_link_arm as arm
+    from el_harness.models import two_link_arm as arm
     import tempfile, pathlib
 
     with tempfile.TemporaryDirectory() as tmp:

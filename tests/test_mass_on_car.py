@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from models import base
-from models import mass_on_car as car
+from el_harness.models import base
+from el_harness.models import mass_on_car as car
 
 
 def test_params_read_from_mjcf():
@@ -62,7 +62,7 @@ def test_batch_shapes():
 
 @pytest.mark.parametrize("change", [{"alpha": 0.0}, {"alpha": 2.0}, {"k": -1.0}, {"mass_scale": -1.0}])
 def test_bad_variants_are_rejected(change):
-    from harness.errors import ModelError
+    from el_harness.errors import ModelError
 
     with pytest.raises(ModelError):
         car.build(**change)

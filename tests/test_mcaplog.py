@@ -1,4 +1,4 @@
-"""Run logs (harness.mcaplog): exact round trip, Foxglove schemas, crash salvage, damage -> LogError."""
+"""Run logs (el_harness.log): exact round trip, Foxglove schemas, crash salvage, damage -> LogError."""
 
 from __future__ import annotations
 
@@ -22,12 +22,12 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from mcap.reader import NonSeekingReader, make_reader
 
-import harness.logformat as logformat
-import harness.logwriter as logwriter
+import el_harness.log.format as logformat
+import el_harness.log.writer as logwriter
 from conftest import ROOT
-from harness.errors import HarnessError, LogError
-from harness.logformat import ChannelFormat, open_mcap_writer
-from harness.mcaplog import RunLogWriter, read_log, read_summary, recover
+from el_harness.errors import HarnessError, LogError
+from el_harness.log.format import ChannelFormat, open_mcap_writer
+from el_harness.log import RunLogWriter, read_log, read_summary, recover
 
 CHANNELS = {
     "/state": {"q": 2, "qvel": 2},
@@ -290,7 +290,7 @@ def test_flush_windows_put_data_on_disk(tmp_path):
 
 CHILD = SIGNAL_SRC + textwrap.dedent("""
     import pathlib, sys, time
-    from harness.logwriter import RunLogWriter
+    from el_harness.log.writer import RunLogWriter
     CHANNELS = {channels!r}
     w = RunLogWriter(pathlib.Path(sys.argv[1]), flush_interval=0.5)
     for topic, f in CHANNELS.items():

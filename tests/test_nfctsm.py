@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from controllers import kernels, nfctsm
-from harness import closedloop as cl
-from harness.errors import InvalidParameter
-from models import two_link_arm as arm
+from el_harness.controllers import kernels, nfctsm
+from el_harness.sim import closedloop as cl
+from el_harness.errors import InvalidParameter
+from el_harness.models import two_link_arm as arm
 
 NY = 2
 

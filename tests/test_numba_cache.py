@@ -1,8 +1,8 @@
-"""harness._numba_cache: the cache folder is keyed on the sources, and an unwritable one is replaced."""
+"""el_harness._numba_cache: the cache folder is keyed on the sources, and an unwritable one is replaced."""
 
 import os
 
-from harness import _numba_cache
+from el_harness import _numba_cache
 
 
 def test_an_unwritable_cache_folder_falls_back_with_one_note(tmp_path, monkeypatch, capsys):

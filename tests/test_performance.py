@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controllers.performance import psi, rho
+from el_harness.controllers.performance import psi, rho
 
 
 @settings(max_examples=200, deadline=None)

@@ -4,10 +4,10 @@ import re
 
 import pytest
 
-from harness.errors import InputError, ModelError
-from harness.plant import load_plant
-from models import two_link_arm as arm
-from models import mass_on_car as car
+from el_harness.errors import InputError, ModelError
+from el_harness.sim.plant import load_plant
+from el_harness.models import two_link_arm as arm
+from el_harness.models import mass_on_car as car
 
 ARM_XML = arm.XML_PATH.read_text()
 CAR_XML = car.XML_PATH.read_text()

@@ -7,13 +7,13 @@ import struct
 import pytest
 from mcap.opcode import Opcode
 
-import harness.safeout as safeout
+import el_harness.safeout as safeout
 import tamper
 from conftest import run_cli
-from harness import replay
-from harness.errors import InputError
-from harness.logformat import iter_records
-from harness.mcaplog import read_log, recover
+from el_harness import replay
+from el_harness.errors import InputError
+from el_harness.log.format import iter_records
+from el_harness.log import read_log, recover
 
 DT = 1e-3
 TOPICS = {"/state": {"q": 2}, "/control": {"u": 2}}

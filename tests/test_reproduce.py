@@ -6,8 +6,8 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
-from harness import claims, reproduce
-from harness.mcaplog import read_summary
+from el_harness.reproduce import claims, plan as reproduce
+from el_harness.log import read_summary
 
 
 @pytest.fixture(scope="module")
@@ -86,10 +86,10 @@ def test_sigterm_stops_the_workers_finishes_the_logs_and_exits_143(tmp_path):
     import time
 
     from conftest import ROOT
-    from harness.mcaplog import read_log
+    from el_harness.log import read_log
 
     out = tmp_path / "rq"
-    proc = subprocess.Popen([sys.executable, "-m", "harness", "reproduce", "--quick", "--out", str(out)], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "el_harness", "reproduce", "--quick", "--out", str(out)], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None and len(list(out.glob("logs/*.mcap"))) < 1:

@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, run_cli
-from harness import replay, runlog, runner, scenario
-from harness.mcaplog import RunLogWriter, read_log, read_summary, recover
+from el_harness import replay
+from el_harness.log import runlog
+from el_harness.sim import runner, scenario
+from el_harness.log import RunLogWriter, read_log, read_summary, recover
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +142,7 @@ def test_damaged_log_is_a_one_line_error(engine_run, tmp_path):
 
 CHILD = """
 import sys, json
-from harness import runner, scenario
+from el_harness.sim import runner, scenario
 sc = scenario.load("arm-nfctsm", duration=10.0)
 def progress(frac):
     print(frac * sc.duration, flush=True)
@@ -202,7 +204,7 @@ def test_sigint_and_sigterm_close_the_log(tmp_path, sig):
 def test_interrupted_cli_run_exits_130_or_143(tmp_path, sig, code):
     # A 60 s horizon (over 10 s of stepping) so the signal lands inside the run however fast
     # the engine is: a 10 s run once finished before a fixed 4 s sleep did.
-    proc = subprocess.Popen([sys.executable, "-m", "harness", "run", "arm-nfctsm", "--duration", "60", "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "el_harness", "run", "arm-nfctsm", "--duration", "60", "--out",
                              str(tmp_path), "--json"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
@@ -218,7 +220,7 @@ def test_interrupted_cli_run_exits_130_or_143(tmp_path, sig, code):
 
 def test_sigterm_to_a_command_without_its_own_handler_exits_143(tmp_path):
     """validate has no handler of its own: SIGTERM used to end it at once (exit -15)."""
-    proc = subprocess.Popen([sys.executable, "-m", "harness", "validate", "--samples", "1000000"], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "el_harness", "validate", "--samples", "1000000"], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(4)  # inside the sampling or the checks
     proc.send_signal(signal.SIGTERM)
@@ -270,7 +272,7 @@ def test_a_run_that_raises_leaves_a_log_that_says_so(tmp_path, monkeypatch):
 def test_numba_jit_disabled_is_one_line_and_leaves_no_log(tmp_path):
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
     for backend in ("engine", "engine-ode"):
-        proc = subprocess.run([sys.executable, "-m", "harness", "run", "arm-computed-torque", "--backend", backend,
+        proc = subprocess.run([sys.executable, "-m", "el_harness", "run", "arm-computed-torque", "--backend", backend,
                                "--duration", "0.01", "--out", str(tmp_path / "out")], cwd=ROOT, env=env,
                               capture_output=True, text=True, timeout=300)
         assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from harness import runner, scenario
+from el_harness.sim import runner, scenario
 
 REGISTERED = sorted(scenario.registered())
 
@@ -104,7 +104,7 @@ def test_mismatch_changes_the_simulated_plant_only():
 
 
 def test_initial_error_outside_rho_is_rejected():
-    from harness.errors import InvalidParameter
+    from el_harness.errors import InvalidParameter
 
     sc = scenario.load("arm-nfctsm", ["initial.qpos=[1.5, 0.0]"], 0.1)
     with pytest.raises(InvalidParameter, match="rho"):
@@ -131,7 +131,7 @@ def test_metrics_use_the_true_output_not_the_noisy_measurement():
 def test_engine_stops_at_the_last_whole_step_not_past_the_duration(tmp_path):
     """1.6 ms at a 1 ms step is one step (t_end 1 ms, not 2 ms), and the result and the run
     record say that t_end is not the duration; a whole number of steps has no note."""
-    from harness.mcaplog import read_log
+    from el_harness.log import read_log
 
     sc = scenario.load("arm-computed-torque", ["simulation.timestep=1e-3"], 1.6e-3)
     r = runner.run(sc, "engine", out_dir=tmp_path)

@@ -1,11 +1,11 @@
-"""harness.safeout: output folders usable before work starts; files that replace nothing they did not write."""
+"""el_harness.safeout: output folders usable before work starts; files that replace nothing they did not write."""
 
 import os
 
 import pytest
 
-from harness.errors import InputError
-from harness.safeout import output_dir, write_new
+from el_harness.errors import InputError
+from el_harness.safeout import output_dir, write_new
 
 
 def test_output_dir_creates_parents(tmp_path):

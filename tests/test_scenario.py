@@ -11,8 +11,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from harness import scenario
-from harness.errors import InputError, InvalidParameter
+from el_harness.sim import scenario
+from el_harness.errors import InputError, InvalidParameter
 
 BASE = {"model": {"name": "two_link_arm"}, "controller": {"law": "computed-torque"}}
 

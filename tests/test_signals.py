@@ -1,15 +1,16 @@
-"""harness.signals: which stop signal came, its exit code, and a worker that starts nothing after one."""
+"""el_harness.signals: which stop signal came, its exit code, and a worker that starts nothing after one."""
 
 import signal
 import subprocess
 import sys
 
 from conftest import ROOT
-from harness import signals
+from el_harness import signals
 
 WORKER = """
 import os, signal
-from harness import runner, scenario, signals
+from el_harness.sim import runner, scenario
+from el_harness import signals
 signals.stop_workers_on_signal()
 sc = scenario.load("arm-computed-torque", duration=0.5)
 assert runner.run(sc, "engine").status == "completed"       # no signal yet: runs as usual
@@ -37,7 +38,8 @@ def test_a_worker_told_to_stop_starts_its_next_run_stopped():
 
 SWALLOWED = """
 import os, signal, sys, time
-from harness import cli, runner
+from el_harness import cli
+from el_harness.sim import runner
 plants = runner.plants
 def swallowing(*args, **kwargs):
     # Third-party code that swallows the KeyboardInterrupt: an optional import wrapped in
@@ -54,7 +56,7 @@ sys.exit(cli.main(["run", "arm-computed-torque", "--duration", "30", "--out", sy
 
 
 def test_a_swallowed_interrupt_still_stops_the_command(tmp_path):
-    from harness.mcaplog import read_log
+    from el_harness.log import read_log
 
     proc = subprocess.run([sys.executable, "-c", SWALLOWED, str(tmp_path)], cwd=ROOT, capture_output=True,
                           text=True, timeout=300)

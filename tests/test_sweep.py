@@ -10,8 +10,8 @@ import time
 import pytest
 
 from conftest import ROOT, run_cli
-from harness import sweep, sweepspec, sweeptable
-from harness.errors import InputError
+from el_harness.sweep import execute as sweep, spec as sweepspec, table as sweeptable
+from el_harness.errors import InputError
 
 # 8 runs of 50 ms: a diverging timestep (1e-2 s: the paper law diverges or reaches its
 # boundary within 5 steps) beside a stable one, two smoothing constants, two mass mismatches.
@@ -145,7 +145,7 @@ def test_sigint_stops_the_sweep_and_a_rerun_finishes_it(tmp_path):
     spec_path = write_spec(tmp_path, SMALL.replace('[5e-6, 1e-2]', '[5e-6]').replace(
         "duration = 0.05", "duration = 0.3\nbatch_size = 1"), "long.toml")
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "harness", "sweep", str(spec_path), "--out", str(out), "--workers", "1", "--json"]
+    cmd = [sys.executable, "-m", "el_harness", "sweep", str(spec_path), "--out", str(out), "--workers", "1", "--json"]
     p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     deadline = time.monotonic() + 120

@@ -21,8 +21,9 @@ import pytest
 
 from conftest import ROOT, run_cli
 from procs import live_in_session, wait_until_gone
-from harness import cli, signals, sweep, sweepspec, sweeptable
-from harness.errors import InputError
+from el_harness import cli, signals
+from el_harness.sweep import execute as sweep, spec as sweepspec, table as sweeptable
+from el_harness.errors import InputError
 
 # Two runs of 5 ms (1000 steps at the scenario's 5 µs).
 SPEC = """
@@ -110,8 +111,8 @@ def silent_server():
 
 
 # The CLI with the scheduler timeout shortened (the stated 10 s would only make the test slow).
-SHORT_TIMEOUT = ("import sys; from harness import sweep; sweep.SCHEDULER_TIMEOUT = 1.0; "
-                 "from harness.cli import main; sys.exit(main(sys.argv[1:]))")
+SHORT_TIMEOUT = ("import sys; from el_harness.sweep import execute as sweep; sweep.SCHEDULER_TIMEOUT = 1.0; "
+                 "from el_harness.cli import main; sys.exit(main(sys.argv[1:]))")
 
 
 @pytest.mark.parametrize("existing", [False, True], ids=["new-out", "existing-out"])
@@ -181,7 +182,7 @@ def test_tls_with_certificates_in_dask_configuration_connects(tmp_path):
 # --- 2, 3. stop signals --------------------------------------------------------------------------------
 
 def start_sweep(spec_path: Path, out: Path, workers: int = 2) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "harness", "sweep", str(spec_path), "--out", str(out), "--workers",
+    return subprocess.Popen([sys.executable, "-m", "el_harness", "sweep", str(spec_path), "--out", str(out), "--workers",
                              str(workers), "--json"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
 
@@ -198,7 +199,7 @@ def wait_for_rows(out: Path, n: int, proc: subprocess.Popen, timeout: float = 12
 
 def finished_logs_have_rows(out: Path) -> list[str]:
     """Finished runs (a log whose run record says completed) without their row: what must be empty."""
-    from harness.mcaplog import read_summary
+    from el_harness.log import read_summary
 
     rows = {r["key"]: r for r in map(json.loads, (out / "results.jsonl").read_text().splitlines())}
     lost = []
@@ -265,7 +266,7 @@ def test_a_signal_after_every_run_finished_changes_nothing(tmp_path, monkeypatch
 # that runs after the sweep's own, as a signal that comes then would).
 LATE_SIGNAL = """
 import atexit, os, signal, sys, time
-from harness.cli import main
+from el_harness.cli import main
 atexit.register(lambda: (os.kill(os.getpid(), signal.{sig}), time.sleep(0.2)))
 sys.exit(main(sys.argv[1:]))
 """
@@ -296,7 +297,7 @@ def test_a_second_sweep_into_a_running_ones_out_refuses_naming_it(finished, tmp_
 
 def test_a_crashed_sweeps_lock_does_not_block_the_next(finished, tmp_path):
     out = copy_out(finished, tmp_path)
-    code = f"import os; from harness import sweeptable; sweeptable.OutLock({str(out)!r}).acquire(); os._exit(9)"
+    code = f"import os; from el_harness.sweep import table as sweeptable; sweeptable.OutLock({str(out)!r}).acquire(); os._exit(9)"
     assert subprocess.run([sys.executable, "-c", code], cwd=ROOT, timeout=60).returncode == 9
     assert (out / sweeptable.LOCK).is_file()  # left behind, with the dead holder's details
     summary = sweep.run_sweep(finished[0], out, workers=1)

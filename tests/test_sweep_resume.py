@@ -12,8 +12,10 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
-from harness import _numba_cache, scenario, sweep, sweepspec, sweeptable
-from harness.errors import InputError
+from el_harness import _numba_cache
+from el_harness.sim import scenario
+from el_harness.sweep import execute as sweep, spec as sweepspec, table as sweeptable
+from el_harness.errors import InputError
 
 # Two runs of 5 ms (1000 steps at the scenario's 5 µs) on a copy of a registered scenario.
 SPEC = """

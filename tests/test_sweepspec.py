@@ -5,8 +5,9 @@ import os
 
 import pytest
 
-from harness import runner, scenario, sweepspec
-from harness.errors import InputError
+from el_harness.sim import runner, scenario
+from el_harness.sweep import spec as sweepspec
+from el_harness.errors import InputError
 
 
 def spec(text, tmp_path, name="s.toml"):
@@ -52,7 +53,7 @@ def run_keys(s):
 
 def test_the_key_covers_the_resolved_scenario_backend_and_sources(tmp_path, monkeypatch):
     """Not the spec's text: the base file as it reads now, the backend and the harness's sources."""
-    from harness import _numba_cache
+    from el_harness import _numba_cache
 
     base = tmp_path / "base.toml"
     base.write_text(open(scenario.registered()["arm-nfctsm"]).read())
@@ -68,7 +69,7 @@ def test_the_key_covers_the_resolved_scenario_backend_and_sources(tmp_path, monk
 
 
 def test_the_sources_hash_is_what_keys_numba_s_cache(monkeypatch):
-    from harness import _numba_cache
+    from el_harness import _numba_cache
 
     monkeypatch.setattr(_numba_cache, "sources_sha256", lambda: "ab" * 32)
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)

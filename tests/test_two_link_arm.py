@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from models import base
-from models import two_link_arm as arm
+from el_harness.models import base
+from el_harness.models import two_link_arm as arm
 
 angles = st.floats(-2 * math.pi, 2 * math.pi)
 rates = st.floats(-10, 10)
@@ -124,7 +124,7 @@ def test_offset_payload_changes_centre_of_mass():
 @pytest.mark.parametrize("change", [{"payload_mass": -1.0}, {"mass_scale": 0.0},
                                     {"payload_mass": float("nan")}])
 def test_bad_variants_are_rejected(change):
-    from harness.errors import ModelError
+    from el_harness.errors import ModelError
 
     with pytest.raises(ModelError):
         arm.build(**change)

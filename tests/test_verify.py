@@ -12,8 +12,9 @@ import pytest
 
 import tamper
 from conftest import run_cli
-from harness import replay, runner, scenario
-from harness.mcaplog import read_log, recover
+from el_harness import replay
+from el_harness.sim import runner, scenario
+from el_harness.log import read_log, recover
 
 OTHER_VERSIONS = {"mujoco": "3.2.0", "numpy": "1.26.4"}
 
@@ -88,7 +89,7 @@ def test_a_salvaged_log_never_passes(tmp_path):
 
 def test_a_log_from_before_simulation_seed_was_removed_verifies_with_a_note(log, tmp_path):
     """Older builds recorded simulation.seed (which never had an effect) and a run-record seed."""
-    from harness import runlog
+    from el_harness.log import runlog
 
     d = tamper.copy_of(read_log(log))
     del d.metadata["scenario"]["log_format"]  # format 1: a run record with seed, without duration and notes

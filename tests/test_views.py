@@ -1,4 +1,4 @@
-"""harness.views: borrowed views are the same views numba's slicing makes, minus the reference.
+"""el_harness.sim.views: borrowed views are the same views numba's slicing makes, minus the reference.
 
 The hot loops (engine run_block, the batch pass) take these instead of ``a[s]``; if a view
 pointed at the wrong row, had the wrong shape or strides, or copied instead of aliasing,
@@ -14,8 +14,8 @@ import pytest
 from numba import njit
 from numba.core.errors import TypingError
 
-from harness import runner, scenario
-from harness.views import borrow, head, row
+from el_harness.sim import runner, scenario
+from el_harness.sim.views import borrow, head, row
 
 
 @njit

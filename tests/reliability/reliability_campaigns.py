@@ -14,7 +14,7 @@ prints one figure per row (and writes ``results.json`` under ``--out``). Rows:
   cli-rejections  NaN/Inf states and references, disturbances beyond 1e10, every controller
                   range, |e(0)| >= rho(0), bad scenario files: exit 2, one line, no step, no log
   params          every controller range over the whole real line (hypothesis)
-  sweeps          seeded sweep-file mutants (harness.sweepspec) through parse + validate
+  sweeps          seeded sweep-file mutants (el_harness.sweep.spec) through parse + validate
   divergence      huge gains / too long a control period: stop at the first bad step
   warning         a MuJoCo warning mid-run: status diverged, warning named, time never goes back
   boundary        a funnel boundary reached: status boundary
@@ -136,9 +136,9 @@ def row_mjcf_wrong(workdir: Path) -> dict:
     load_plant, and exit 2 from ``harness validate --mjcf`` before the validation starts."""
     import mujoco
 
-    from harness import validate
-    from harness.errors import ModelError
-    from harness.plant import load_plant
+    from el_harness import validate
+    from el_harness.errors import ModelError
+    from el_harness.sim.plant import load_plant
 
     workdir = Path(workdir) / "mjcf-wrong"
     workdir.mkdir(parents=True, exist_ok=True)
@@ -200,7 +200,7 @@ def row_scenarios(workdir: Path, n: int = 2000, seed: int = 0, run_fraction: flo
 @contextlib.contextmanager
 def _no_step_probe():
     """Records every call into the backends' loops (runner._run_engine / _run_ode)."""
-    from harness import runner
+    from el_harness.sim import runner
 
     calls = []
     real = runner._run_engine, runner._run_ode
@@ -222,7 +222,7 @@ def _no_step_probe():
 
 def _cli(argv: list[str]) -> tuple[int, str]:
     """``harness ARGV`` in this process: (exit code, stderr)."""
-    from harness import cli
+    from el_harness import cli
 
     err, out = io.StringIO(), io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
@@ -358,7 +358,7 @@ def row_cli_rejections(workdir: Path, subprocess_cases: int = 3) -> dict:
         path.write_text(text)
         cases.append((f"scenario file: {what}", str(path), [], match))
     try:
-        import harness.sweepspec  # noqa: F401
+        import el_harness.sweep.spec  # noqa: F401
         sweeps = True
     except ImportError:  # sweeps not in this checkout
         sweeps = False
@@ -411,8 +411,8 @@ def row_params(max_examples: int = 200, seed: int = 0) -> dict:
     from hypothesis import HealthCheck, given, seed as hseed, settings
     from hypothesis import strategies as st
 
-    import controllers
-    from harness.errors import InvalidParameter
+    from el_harness import controllers
+    from el_harness.errors import InvalidParameter
 
     failures, fields, examples = [], 0, 0
     t0 = time.perf_counter()
@@ -457,12 +457,12 @@ def row_params(max_examples: int = 200, seed: int = 0) -> dict:
 
 
 def row_sweeps(workdir: Path, n: int = 500, seed: int = 0) -> dict:
-    """Seeded mutants of a valid sweep file through ``harness.sweepspec.parse`` and ``validate``
+    """Seeded mutants of a valid sweep file through ``el_harness.sweep.spec.parse`` and ``validate``
     in the restartable worker: each parses or is rejected with a one-line HarnessError."""
     try:
-        import harness.sweepspec  # noqa: F401
+        import el_harness.sweep.spec  # noqa: F401
     except ImportError:
-        return _result("sweeps", True, "skipped: harness/sweepspec.py does not exist", skipped=True)
+        return _result("sweeps", True, "skipped: harness/sweep/spec.py does not exist", skipped=True)
     res = rl.sweep_campaign(n, seed, Path(workdir) / "sweeps")
     c = res["counts"]
     bad = c["bad_error"] + c["crashed"] + c["hung"]
@@ -508,8 +508,8 @@ _STOP_OF = {"guard": "diverged", "nonfinite_u": "diverged", "boundary": "boundar
 
 def _check_stopped_run(sc, backend: str, out: Path, expect: str, oracle: bool = True) -> dict:
     """Runs ``sc``; compares where it stopped with the independent loop; checks its log."""
-    from harness import runner
-    from harness.mcaplog import read_log
+    from el_harness.sim import runner
+    from el_harness.log import read_log
 
     r = runner.run(sc, backend, out_dir=out)
     rec = {"status": r.status, "message": r.message, "t_end": r.t_end, "steps": r.steps}
@@ -553,7 +553,7 @@ def _check_stopped_run(sc, backend: str, out: Path, expect: str, oracle: bool = 
 
 
 def _scenario(name, sets, duration):
-    from harness import scenario
+    from el_harness.sim import scenario
 
     return scenario.load(name, sets, duration)
 
@@ -615,8 +615,8 @@ KILL_SCENARIO = ("arm-computed-torque", 6.0, [])
 
 
 def _reference_log(workdir: Path, name: str, duration: float, sets: list[str]):
-    from harness import runner
-    from harness.mcaplog import read_log
+    from el_harness.sim import runner
+    from el_harness.log import read_log
 
     ref_dir = Path(workdir) / "reference"
     r = runner.run(_scenario(name, sets, duration), "engine", out_dir=ref_dir)
@@ -642,8 +642,9 @@ def row_sigkill(workdir: Path, trials: int = 50, seed: int = 0) -> dict:
     """SIGKILL the real runner (a child printing its progress) at random sim times and random
     wall-clock delays; recover the .partial; the result must read back and be a bit-exact prefix
     of a complete run of the same scenario, with at most a flush window plus blocks lost."""
-    from harness import runlog, runner
-    from harness.mcaplog import read_log, recover
+    from el_harness.log import runlog
+    from el_harness.sim import runner
+    from el_harness.log import read_log, recover
 
     workdir = Path(workdir) / "sigkill"
     name, duration, sets = KILL_SCENARIO
@@ -729,12 +730,12 @@ def row_sigkill(workdir: Path, trials: int = 50, seed: int = 0) -> dict:
 
 def row_signals(workdir: Path, trials: int = 3, seed: int = 0) -> dict:
     """SIGINT and SIGTERM to ``harness run`` at random points (after the log exists): exit 130 or
-    143 (harness.signals.EXIT_CODES),
+    143 (el_harness.signals.EXIT_CODES),
     finished log (read_log), run record status interrupted naming the signal, t_end consistent
     with the last logged row; a signal during start-up leaves no log claiming anything and exits
     130 / 143 (or dies of it, or, before any harness code ran, Python's own exit 1)."""
-    from harness.mcaplog import read_log
-    from harness.signals import EXIT_CODES
+    from el_harness.log import read_log
+    from el_harness.signals import EXIT_CODES
 
     workdir = Path(workdir) / "signals"
     rng = random.Random(seed)
@@ -809,9 +810,9 @@ def row_disk_full(workdir: Path) -> dict:
     """(1) ``harness run`` logging onto a 256 kB tmpfs: one-line LogError (ENOSPC), exit 2, the
     .partial stays and recover() gives a bit-exact prefix of the run. (2) The log's file being
     /dev/full: runner.run raises LogError before the first step."""
-    from harness import runner
-    from harness.errors import LogError
-    from harness.mcaplog import read_log, recover
+    from el_harness.sim import runner
+    from el_harness.errors import LogError
+    from el_harness.log import read_log, recover
 
     workdir = Path(workdir) / "disk-full"
     details, ok = {}, True
@@ -857,7 +858,7 @@ def row_disk_full(workdir: Path) -> dict:
 
 
 def _small_run_log(workdir: Path, duration: float = 0.05) -> Path:
-    from harness import runner
+    from el_harness.sim import runner
 
     sc = _scenario("arm-nfctsm-disturbed", [], duration)
     return Path(runner.run(sc, "engine", out_dir=Path(workdir) / "small").log)
@@ -895,8 +896,8 @@ def row_determinism(workdir: Path, cases=None, cross_process: int = 1) -> dict:
     """Each case run twice in this process (and ``cross_process`` cases once more through the
     CLI in a subprocess): every logged array bit-identical. Negative control: changing the
     noise seed must change the arrays (so the comparison can fail)."""
-    from harness import runner
-    from harness.mcaplog import read_log
+    from el_harness.sim import runner
+    from el_harness.log import read_log
 
     workdir = Path(workdir) / "determinism"
     cases = DETERMINISM_CASES if cases is None else cases
@@ -942,8 +943,8 @@ def row_determinism(workdir: Path, cases=None, cross_process: int = 1) -> dict:
 def reencode(src: Path, dst: Path, *, versions: dict | None = None, pad: bytes | None = None) -> Path:
     """A copy of run log ``src`` written anew with RunLogWriter: same channels, data, events,
     metadata and attachments, except ``versions`` entries replaced (and a ``pad`` attachment)."""
-    from harness.logformat import LEVELS
-    from harness.mcaplog import RunLogWriter, read_log
+    from el_harness.log.format import LEVELS
+    from el_harness.log import RunLogWriter, read_log
 
     data = read_log(src)
     names = {v: k for k, v in LEVELS.items()}
@@ -970,14 +971,14 @@ def row_versions(workdir: Path) -> dict:
     """A real log re-encoded with ``versions`` claiming MuJoCo 3.2.0 and numpy 1.26.4: ``harness
     replay LOG --verify`` must print "recorded with other versions" naming both, and still pass
     (bit-identical here). Control: the original log's verify does not print it."""
-    from harness import runner
+    from el_harness.sim import runner
 
     workdir = Path(workdir) / "versions"
     r = runner.run(_scenario("arm-computed-torque-disturbed", [], 0.2), "engine", out_dir=workdir / "run")
     fake = reencode(Path(r.log), workdir / "other-versions.mcap", versions={"mujoco": "3.2.0", "numpy": "1.26.4"})
     out = io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
-        from harness import cli
+        from el_harness import cli
 
         code = cli.main(["replay", str(fake), "--verify"])
     text = out.getvalue()
@@ -1000,7 +1001,7 @@ MEMORY_CHILD = r"""
 import gc, json, sys, time
 sys.path.insert(0, sys.argv[1])
 import reliability_lib as rl
-from harness import runner, scenario
+from el_harness.sim import runner, scenario
 name, steps, log_on, out = sys.argv[2], int(sys.argv[3]), sys.argv[4] == "1", sys.argv[5]
 sets = [] if log_on else ["logging.enabled=false", "logging.rate_hz=10"]
 base = scenario.load(name, sets, None)
@@ -1066,7 +1067,7 @@ MANY_CHILD = r"""
 import gc, json, os, shutil, sys, time
 sys.path.insert(0, sys.argv[1])
 import reliability_lib as rl
-from harness import runner, scenario
+from el_harness.sim import runner, scenario
 n, out = int(sys.argv[2]), sys.argv[3]
 names = ["arm-computed-torque", "car-funnel-blr2018", "arm-nfctsm", "car-nfctsm-disturbed"]
 samples = []
@@ -1118,7 +1119,7 @@ def row_many_runs(workdir: Path, n: int = 1000) -> dict:
 def build_big_log(workdir: Path, size_mb: float) -> tuple[Path, float]:
     """A real engine run logged at the step rate (10 kHz, arm-computed-torque) long enough for
     the log to reach ``size_mb`` (3.5 MB per sim second measured here). Returns (path, build s)."""
-    from harness import runner
+    from el_harness.sim import runner
 
     t0 = time.perf_counter()
     seconds = max(0.5, size_mb / 3.5)
@@ -1137,10 +1138,10 @@ def _drop_caches() -> bool:
 
 
 def row_big_log(workdir: Path, size_mb: float = 1024, repeats: int = 3) -> dict:
-    """``harness replay LOG`` (the summary path: ``harness.replay.summary``) on a ``size_mb`` log:
+    """``harness replay LOG`` (the summary path: ``el_harness.replay.summary``) on a ``size_mb`` log:
     the summary call in this process, and the whole command in a fresh process (interpreter start
     and imports included), with the page cache warm and, where allowed, dropped first."""
-    from harness import replay
+    from el_harness import replay
 
     workdir = Path(workdir) / "big-log"
     workdir.mkdir(parents=True, exist_ok=True)
@@ -1167,7 +1168,7 @@ def row_big_log(workdir: Path, size_mb: float = 1024, repeats: int = 3) -> dict:
     ok = (s["status"] == "completed" and s["channels"]["/state"] > 0 and proc.returncode == 0
           and "completed" in proc.stdout and min(cli_warm) < 1.0 and ok_cold and size >= size_mb * 1e6 * 0.95)
     chunks = None
-    from harness.mcaplog import read_summary
+    from el_harness.log import read_summary
 
     chunks = read_summary(path)["chunk_count"]
     figure = (f"{size / 1e9:.2f} GB log ({s['channels']['/state']} rows x {len(s['channels'])} channels, {chunks} chunks; "

@@ -39,7 +39,7 @@ HERE = Path(__file__).resolve()
 MODELS = {"two_link_arm": ROOT / "models" / "two_link_arm.xml",
           "mass_on_car": ROOT / "models" / "mass_on_car.xml"}
 PYTHON = sys.executable
-HARNESS = [PYTHON, "-m", "harness"]
+HARNESS = [PYTHON, "-m", "el_harness"]
 # A normal request (PyMJCF parse + compile + 16-state cross-check, or a resolve plus a run of
 # at most 2000 physics steps) takes < 0.3 s here; 20 s is a 60x margin for the noisy VM, far
 # below what "hung" means for a user.
@@ -164,7 +164,7 @@ def _one_line(message: str) -> bool:
 
 
 def _classify_error(exc: BaseException) -> dict:
-    from harness.errors import HarnessError
+    from el_harness.errors import HarnessError
 
     msg = str(exc)
     if isinstance(exc, HarnessError):
@@ -179,7 +179,7 @@ def _classify_error(exc: BaseException) -> dict:
 def _crosscheck(plant, seed: int = 0) -> str | None:
     """The harness's own dynamics cross-check (``harness validate``) on 16 states.
     Returns None when engine and twin agree, else the first disagreement."""
-    from harness import crosscheck
+    from el_harness.validate import crosscheck
 
     qpos, qvel, qacc = crosscheck.sample_states(plant, 16, seed)
     s = crosscheck.engine_samples(plant, qpos, qvel, qacc)
@@ -223,8 +223,8 @@ def handle_mjcf(req: dict) -> dict:
     on is wrong: nothing in the harness would notice), ``bad_error`` (another exception, or a
     message that is not one line).
     """
-    from harness.errors import HarnessError
-    from harness.plant import load_plant
+    from el_harness.errors import HarnessError
+    from el_harness.sim.plant import load_plant
 
     try:
         plant = load_plant(req["model"], mjcf_path=req["path"])
@@ -254,7 +254,7 @@ def handle_scenario(req: dict) -> dict:
     """Resolves a raw scenario; with ``run``, runs an accepted one for a few steps."""
     import dataclasses
 
-    from harness import runner, scenario
+    from el_harness.sim import runner, scenario
 
     raw = json.loads(req["raw"], parse_constant=lambda c: {"NaN": math.nan, "Infinity": math.inf,
                                                             "-Infinity": -math.inf}[c])
@@ -279,8 +279,8 @@ def handle_scenario(req: dict) -> dict:
 
 def log_claims(out_dir: Path) -> list[dict]:
     """Every log file under ``out_dir`` with the status its run record claims (None: no record)."""
-    from harness.errors import LogError
-    from harness.mcaplog import read_summary
+    from el_harness.errors import LogError
+    from el_harness.log import read_summary
 
     out = []
     for p in sorted(Path(out_dir).glob("*.mcap*")):
@@ -298,7 +298,7 @@ def log_claims(out_dir: Path) -> list[dict]:
 def _warm_runs() -> None:
     import dataclasses
 
-    from harness import runner, scenario
+    from el_harness.sim import runner, scenario
 
     sc = scenario.load("arm-nfctsm", ["logging.enabled=false"])
     runner.run(dataclasses.replace(sc, duration=10 * sc.timestep), "engine")
@@ -707,7 +707,7 @@ SCENARIO_KEYS = {
 
 
 def base_scenarios() -> dict[str, dict]:
-    from harness import scenario
+    from el_harness.sim import scenario
 
     return {name: scenario.load_file(path) for name, path in scenario.registered().items()}
 
@@ -878,7 +878,7 @@ def sweep_mutant(base: dict, rng: random.Random) -> tuple[dict, str]:
 
 
 def handle_sweep(req: dict) -> dict:
-    from harness import sweepspec
+    from el_harness.sweep import spec as sweepspec
 
     raw = json.loads(req["raw"], parse_constant=lambda c: {"NaN": math.nan, "Infinity": math.inf,
                                                             "-Infinity": -math.inf}[c])
@@ -983,8 +983,8 @@ def fuzz_log(path: Path, n: int, seed: int, workdir: Path) -> dict:
     the original exactly), ``silent`` (read, different: a silent short or wrong read),
     ``bad_error`` (another exception type, or a LogError message not one line).
     """
-    from harness.errors import LogError
-    from harness.mcaplog import read_log, read_summary
+    from el_harness.errors import LogError
+    from el_harness.log import read_log, read_summary
 
     raw = Path(path).read_bytes()
     original = read_log(path)
@@ -1030,7 +1030,7 @@ def fuzz_log(path: Path, n: int, seed: int, workdir: Path) -> dict:
 
 PROGRESS_CHILD = textwrap.dedent("""
     import sys
-    from harness import runner, scenario
+    from el_harness.sim import runner, scenario
     name, out_dir, duration = sys.argv[1], sys.argv[2], float(sys.argv[3])
     sc = scenario.load(name, sys.argv[4:], duration)
     print("start", flush=True)
@@ -1096,8 +1096,8 @@ def oracle_engine(sc, max_steps: int | None = None, after_guard: int = 100) -> d
     import mujoco
     import numpy as np
 
-    from harness import closedloop as cl
-    from harness import runner
+    from el_harness.sim import closedloop as cl
+    from el_harness.sim import runner
 
     nominal, true = runner.plants(sc)
     model = true.model
@@ -1160,7 +1160,7 @@ def cli(*args, cwd=None, env=None, timeout=300) -> subprocess.CompletedProcess:
 
 def write_toml(path: Path, raw: dict) -> Path:
     """A raw scenario dict as TOML (enough of TOML for scenario tables)."""
-    from harness.scenario import to_toml
+    from el_harness.sim.scenario import to_toml
 
     path.write_text(to_toml(raw))
     return path

@@ -1,6 +1,6 @@
 """Reliability rows for the inputs and outputs that used to end in a traceback (issue #14).
 
-Every command is called through ``harness.cli.main`` in this process, so an exception that
+Every command is called through ``el_harness.cli.main`` in this process, so an exception that
 escapes it is a traceback the user would have seen; each outcome must be exit 0/1 with
 output, or exit 2 with exactly one stderr line ``harness: error: ...``.
 
@@ -37,7 +37,7 @@ def _result(row: str, ok: bool, figure: str, **details) -> dict:
 
 def call(argv: list[str]) -> dict:
     """``harness ARGV`` in this process: exit code, stdout, stderr, or the exception that escaped."""
-    from harness import cli
+    from el_harness import cli
 
     out, err = io.StringIO(), io.StringIO()
     try:
@@ -84,7 +84,7 @@ def _mutant(rng: random.Random, valid: bytes) -> tuple[str, bytes]:
 def row_bad_files(workdir: Path, n: int = 300, seed: int = 0) -> dict:
     """Each mutant as a scenario (``run FILE --show-config``) and as a sweep file (``sweep FILE``
     with an --out that must stay empty): exit 0 (a valid file) or 2 with one line."""
-    from harness import scenario
+    from el_harness.sim import scenario
 
     workdir = Path(workdir) / "bad-files"
     workdir.mkdir(parents=True, exist_ok=True)
@@ -127,7 +127,7 @@ def row_bad_files(workdir: Path, n: int = 300, seed: int = 0) -> dict:
 def row_bad_outputs(workdir: Path, n: int = 40, seed: int = 0) -> dict:
     """Each trial: a command and an unusable output folder; exit 2, one line, nothing created
     (beyond the fixture files), before any run."""
-    from harness import runner, scenario
+    from el_harness.sim import runner, scenario
 
     workdir = Path(workdir) / "bad-outputs"
     workdir.mkdir(parents=True, exist_ok=True)
@@ -175,8 +175,9 @@ def row_bad_metadata(workdir: Path, n: int = 60, seed: int = 0) -> dict:
     touched only a volatile entry (wall time, pid) or the versions record (which decides
     between bit identity and the cross-version tolerance; the results are still compared)."""
     import tamper
-    from harness import replay, runner, scenario
-    from harness.mcaplog import read_log
+    from el_harness import replay
+    from el_harness.sim import runner, scenario
+    from el_harness.log import read_log
 
     workdir = Path(workdir) / "bad-metadata"
     workdir.mkdir(parents=True, exist_ok=True)

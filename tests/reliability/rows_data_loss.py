@@ -53,7 +53,7 @@ def synthetic_log(path: Path, n: int, block: int, run_record: bool = True) -> Pa
 def _chunks(blob: bytes) -> list[tuple[int, int]]:
     from mcap.opcode import Opcode
 
-    from harness.logformat import iter_records
+    from el_harness.log.format import iter_records
 
     return [(pos, end) for pos, op, _, end in iter_records(blob, 8, len(blob) - 8) if op == Opcode.CHUNK]
 
@@ -79,9 +79,9 @@ def row_recover_outputs(workdir: Path, n: int = 200, seed: int = 0) -> dict:
     a write failing (ENOSPC) part-way. Allowed: output absent, or force and a regular file other
     than the input. Then the output reads back and nothing else changed; otherwise an
     InputError and nothing at all changed. Either way no temporary file is left."""
-    import harness.safeout as safeout
-    from harness.errors import HarnessError, InputError
-    from harness.mcaplog import read_log, recover
+    import el_harness.safeout as safeout
+    from el_harness.errors import HarnessError, InputError
+    from el_harness.log import read_log, recover
 
     workdir = Path(workdir) / "recover-outputs"
     workdir.mkdir(parents=True, exist_ok=True)
@@ -167,7 +167,7 @@ def row_recover_outputs(workdir: Path, n: int = 200, seed: int = 0) -> dict:
         if not ok:
             failures.append(rec)
     # the CLI: one line, exit 2, for a refused output
-    from harness import cli
+    from el_harness import cli
 
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
@@ -189,8 +189,8 @@ def row_salvage_holes(workdir: Path, n: int = 300, seed: int = 0) -> dict:
     the rows actually written: every lost row lies inside a reported gap or after the last
     kept row, no gap contains a kept row; with a run record, ``missing`` is exact and the status
     is ``salvaged`` exactly when rows were lost; ``replay.summary`` lists the same problems."""
-    from harness import replay
-    from harness.mcaplog import read_log, recover
+    from el_harness import replay
+    from el_harness.log import read_log, recover
 
     workdir = Path(workdir) / "salvage-holes"
     workdir.mkdir(parents=True, exist_ok=True)
@@ -267,7 +267,8 @@ def row_verify_tamper(workdir: Path, per_kind: int = 4, seed: int = 0) -> dict:
     (the positive controls) must PASS."""
     import tamper
 
-    from harness import replay, runner, scenario
+    from el_harness import replay
+    from el_harness.sim import runner, scenario
 
     workdir = Path(workdir) / "verify-tamper"
     workdir.mkdir(parents=True, exist_ok=True)
@@ -312,7 +313,7 @@ def row_horizons(workdir: Path, n: int = 200, seed: int = 0) -> dict:
     import dataclasses
     import math
 
-    from harness import runner, scenario
+    from el_harness.sim import runner, scenario
 
     base = scenario.load("arm-computed-torque", ["logging.enabled=false"], 0.01)
     rng = random.Random(seed)
@@ -349,8 +350,8 @@ def row_max_period_horizon(workdir: Path, n: int = 30, seed: int = 0) -> dict:
     control period (probes are recorded by wrapping ``runner.run``)."""
     import dataclasses
 
-    from harness import periods, runner, scenario
-    from harness.errors import InputError
+    from el_harness.sim import periods, runner, scenario
+    from el_harness.errors import InputError
 
     base = scenario.load("arm-computed-torque", ["logging.enabled=false"], 0.01)
     rng = random.Random(seed)

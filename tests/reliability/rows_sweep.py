@@ -69,7 +69,7 @@ def _spec_text(eps, kappa, collect=COLLECT, fixed: dict | None = None) -> str:
 
 
 def _write(folder: Path, text: str, base_text: str | None = None) -> Path:
-    from harness import scenario
+    from el_harness.sim import scenario
 
     folder.mkdir(parents=True, exist_ok=True)
     base = folder / "base.toml"
@@ -98,7 +98,7 @@ def _snapshot(folder: Path) -> dict:
 
 def _cli(*args) -> tuple[int | str, str, str]:
     """``harness ARGS`` in this process; (exit code or "traceback: ...", stdout, stderr)."""
-    from harness import cli
+    from el_harness import cli
 
     out, err = io.StringIO(), io.StringIO()
     try:
@@ -266,7 +266,7 @@ def row_sweep_tables(workdir: Path, n: int = 200, seed: int = 0) -> dict:
     place (``_damage``), then ``harness sweep`` into it. Expected from the damage alone: a
     refusal (exit 2, one line, the file and line named, OUT byte for byte as it was) or a resume
     that runs exactly the runs whose rows were lost and reuses the others as they were."""
-    from harness import sweep, sweepspec
+    from el_harness.sweep import execute as sweep, spec as sweepspec
 
     workdir = Path(workdir) / "sweep-tables"
     shutil.rmtree(workdir, ignore_errors=True)
@@ -329,7 +329,7 @@ def row_sweep_resume(workdir: Path, n: int = 30, seed: int = 0) -> dict:
     product in order; a run is reused iff neither the base scenario nor ``[set]`` changed, its
     values were run before and its log is still there; every earlier row is either in the table
     or in ``superseded.jsonl``; a changed ``collect`` is refused (exit 2) with OUT untouched."""
-    from harness import sweep, sweepspec
+    from el_harness.sweep import execute as sweep, spec as sweepspec
 
     workdir = Path(workdir) / "sweep-resume"
     shutil.rmtree(workdir, ignore_errors=True)
@@ -438,8 +438,8 @@ N_SIGNAL_RUNS = 8
 
 
 def _finished_without_row(out: Path) -> list[str]:
-    from harness.errors import LogError
-    from harness.mcaplog import read_summary
+    from el_harness.errors import LogError
+    from el_harness.log import read_summary
 
     path = out / "results.jsonl"
     rows = {r["key"]: r for r in _rows(out)} if path.is_file() else {}
@@ -463,7 +463,8 @@ def row_sweep_signals(workdir: Path, n: int = 20, seed: int = 0) -> dict:
     says completed has its row (single signal), no process of the session left within 15 s
     (forkserver, resource tracker and workers end with the sweep), and the same command again
     finishes the sweep, reusing every finished row."""
-    from harness import signals, sweep, sweepspec
+    from el_harness import signals
+    from el_harness.sweep import execute as sweep, spec as sweepspec
 
     workdir = Path(workdir) / "sweep-signals"
     shutil.rmtree(workdir, ignore_errors=True)
@@ -480,7 +481,7 @@ def row_sweep_signals(workdir: Path, n: int = 20, seed: int = 0) -> dict:
         to = rng.choice(["pid", "group"])
         when = rng.choice(["start-up", "running", "running", "late"])
         twice = rng.random() < 0.25
-        proc = subprocess.Popen([sys.executable, "-m", "harness", "sweep", str(spec_path), "--out", str(out),
+        proc = subprocess.Popen([sys.executable, "-m", "el_harness", "sweep", str(spec_path), "--out", str(out),
                                  "--workers", "2", "--json"], cwd=ROOT, stdout=subprocess.PIPE,
                                 stderr=subprocess.PIPE, text=True, start_new_session=True,
                                 env={**os.environ, "MUJOCO_GL": "disable"})
@@ -514,7 +515,7 @@ def row_sweep_signals(workdir: Path, n: int = 20, seed: int = 0) -> dict:
                "rows": len(rows), "final_rows": len(done), "left": left, "stderr": stderr.strip()[-300:]}
         expect = signals.EXIT_CODES[sig.name]
         # Death by the signal itself (the shell's 128 + n all the same) only where no handler of
-        # the harness can be: before the interpreter has read harness.cli, or once the command
+        # the harness can be: before the interpreter has read el_harness.cli, or once the command
         # has printed its summary and the interpreter exits, its handlers gone (a second
         # signal, or a late one when the sweep was done anyway).
         printed = stdout.strip().endswith("}")
@@ -552,7 +553,7 @@ def row_sweep_signals(workdir: Path, n: int = 20, seed: int = 0) -> dict:
         by[r["exit"]] += 1
     exits = ", ".join(f"{k}: {v}" for k, v in sorted(by.items(), key=lambda kv: str(kv[0])))
     if any(isinstance(k, int) and k < 0 for k in by):
-        exits += " (negative: ended by the signal itself, before harness.cli was read or as the interpreter exited)"
+        exits += " (negative: ended by the signal itself, before el_harness.cli was read or as the interpreter exited)"
     figure = (f"{n} signalled sweeps (seed {seed}; SIGINT/SIGTERM to pid or group, at start-up / mid-sweep / near "
               f"the end, {sum(r['twice'] for r in trials)} signalled twice): exits {exits}; "
               f"{n - len(failures)} with every finished run's row kept, no process left and a rerun that finished; "

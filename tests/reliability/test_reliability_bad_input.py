@@ -14,9 +14,9 @@ from hypothesis import strategies as st
 
 import reliability_campaigns as C
 import reliability_lib as rl
-from harness import runner, scenario
-from harness.errors import InputError, InvalidParameter, ModelError
-from harness.plant import load_plant
+from el_harness.sim import runner, scenario
+from el_harness.errors import InputError, InvalidParameter, ModelError
+from el_harness.sim.plant import load_plant
 
 
 def test_worker_detects_crashes_and_hangs(tmp_path):
@@ -170,8 +170,7 @@ WHOLE_LINE = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats
 def test_controller_ranges_over_the_whole_real_line(law_name, field, value):
     """Inside the documented range: accepted; outside (±inf, NaN included): InvalidParameter
     naming the field (``row_params`` runs the same property with 2000 examples per field)."""
-    import controllers
-
+    from el_harness import controllers
     lo, hi, lo_open, hi_open = C.RANGES[law_name][field]
     inside = C._inside(float(value), lo, hi, lo_open, hi_open)
     law = controllers.get(law_name)
@@ -186,8 +185,7 @@ def test_controller_ranges_over_the_whole_real_line(law_name, field, value):
 @pytest.mark.parametrize("law_name, field", _law_fields())
 def test_controller_range_bounds_exactly(law_name, field):
     """The bounds themselves and their floating-point neighbours."""
-    import controllers
-
+    from el_harness import controllers
     law = controllers.get(law_name)
     lo, hi, lo_open, hi_open = C.RANGES[law_name][field]
     for b in (lo, hi):
@@ -202,7 +200,7 @@ def test_controller_range_bounds_exactly(law_name, field):
 
 
 def test_per_output_gains():
-    from controllers import nfctsm
+    from el_harness.controllers import nfctsm
 
     nfctsm.Params(k1=(1.0, 2.0))
     for bad in ((1.0, -2.0), (1.0, math.nan), (), ((1.0,), (2.0,)), ("a", 1.0), (True, 1.0)):
@@ -251,6 +249,6 @@ SWEEP_BUGS = {
 # IndexError / ValueError / UFuncTypeError instead of InputError.
 @pytest.mark.parametrize("case", sorted(SWEEP_BUGS))
 def test_sweep_grids_too_large_or_beyond_int64_are_input_errors(case):
-    sweepspec = pytest.importorskip("harness.sweepspec")
+    sweepspec = pytest.importorskip("el_harness.sweep.spec")
     with pytest.raises(InputError):
         sweepspec.parse({"base": "arm-computed-torque", "params": SWEEP_BUGS[case]}, None)

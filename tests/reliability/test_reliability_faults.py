@@ -13,7 +13,7 @@ import pytest
 
 import reliability_campaigns as C
 import reliability_lib as rl
-from harness import runner, scenario
+from el_harness.sim import runner, scenario
 
 
 def _check(res):
@@ -78,7 +78,7 @@ def test_damaged_logs_raise_log_error_or_read_exactly(tmp_path):
 
 def test_same_log_sees_a_one_bit_difference(tmp_path):
     """The fuzz's equality check can fail: one changed bit of one float, one changed event."""
-    from harness.mcaplog import read_log
+    from el_harness.log import read_log
 
     data = read_log(C._small_run_log(tmp_path, 0.02))
     assert rl.same_log(data, copy.deepcopy(data))
@@ -101,7 +101,7 @@ def test_run_record_never_reaches_disk_ahead_of_the_data_it_counts(tmp_path):
     ``metadata()`` (what a SIGKILL leaves) must hold everything written before it."""
     import shutil
 
-    from harness.mcaplog import RunLogWriter, read_log, recover
+    from el_harness.log import RunLogWriter, read_log, recover
 
     w = RunLogWriter(tmp_path / "run.mcap", flush_interval=0.5)
     w.add_channel("/state", {"q": 2})

@@ -8,7 +8,7 @@
 engine-ode against analytic isolates the engine's dynamics; engine against engine-ode
 isolates sampling and integration. The state is X = [q, q̇, z]; the controller is evaluated
 continuously (no sample-and-hold). The right-hand side is compiled (numba, MuJoCo through
-``harness.capi``). The law's boundary margin and the divergence guard are solver events, so
+``el_harness.sim.capi``). The law's boundary margin and the divergence guard are solver events, so
 a run stops exactly where the gain denominator reaches zero or |u| passes the guard.
 """
 
@@ -17,8 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from harness import capi
-from harness import closedloop as cl
+from el_harness.sim import capi
+from el_harness.sim import closedloop as cl
 
 ANALYTIC, ENGINE = 0, 1
 

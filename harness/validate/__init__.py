@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 
-from harness import accuracy, capi, crosscheck, identities
-from harness.checks import CheckResult
-from harness.plant import Plant
+from el_harness.validate import accuracy, crosscheck, identities
+from el_harness.sim import capi
+from el_harness.validate.checks import CheckResult
+from el_harness.sim.plant import Plant
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,7 +9,7 @@ For N seeded random states (q, q̇, q̈) of a plant, compare:
 
 Each comparison has a negative control: the same comparison with one analytic parameter
 perturbed by 10× the tolerance (relatively, or absolutely when the parameter is 0), which
-must fail. The engine is called in one compiled loop (``harness.capi``: MuJoCo's C functions from
+must fail. The engine is called in one compiled loop (``el_harness.sim.capi``: MuJoCo's C functions from
 numba); the analytic side is evaluated over the whole batch at once by the models' compiled
 kernels.
 """
@@ -22,10 +22,10 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from harness import capi, engine
-from harness.checks import CheckResult, Control, relative_errors
-from harness.errors import EngineError, InputError
-from harness.plant import Plant
+from el_harness.sim import capi, engine
+from el_harness.validate.checks import CheckResult, Control, relative_errors
+from el_harness.errors import EngineError, InputError
+from el_harness.sim.plant import Plant
 
 # All four comparisons are between two double-precision evaluations of the same closed-form
 # quantities (CRB/RNE against the analytic formulas, 1e-9 kg m² tip inertia included), so only

@@ -1,4 +1,4 @@
-"""The runner's log: one MCAP per run, written as the run goes (``harness.mcaplog`` format).
+"""The runner's log: one MCAP per run, written as the run goes (``el_harness.log`` format).
 
 ``logs/<scenario>-<backend>-<UTC time>-<run id>.mcap`` (or under ``--out DIR``) holds:
 
@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.layout import Layout
-from harness.mcaplog import RunLogWriter
+from el_harness.log.layout import Layout
+from el_harness.log import RunLogWriter
 
 def default_dir() -> Path:
     """``$HARNESS_LOG_DIR`` or ``logs/`` under the current directory."""
@@ -55,7 +55,7 @@ def versions() -> dict:
     import numba
     import scipy
 
-    from harness import __version__
+    from el_harness import __version__
 
     return {"harness": __version__, "git_commit": _git_commit(), "mujoco": mujoco.__version__,
             "dm_control": getattr(dm_control, "__version__", _dist_version("dm-control")),
@@ -74,7 +74,7 @@ def _dist_version(name: str) -> str:
 
 
 def _git_commit() -> str:
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
@@ -159,7 +159,7 @@ class RunLog:
     """Sink for the runner: rows in, MCAP channels out."""
 
     def __init__(self, path: Path, scenario, backend: str, layout: Layout, true_plant, nominal_plant):
-        from harness.safeout import output_dir
+        from el_harness.safeout import output_dir
 
         output_dir(path.parent)
         self.layout = layout

@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
-import controllers
-import models
-from harness import disturbances
-from harness.errors import InputError, InvalidParameter
+from el_harness import controllers
+from el_harness import models
+from el_harness.sim import disturbances
+from el_harness.errors import InputError, InvalidParameter
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -369,7 +369,7 @@ def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
     if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
         raise InvalidParameter(f"simulation.control_period ({period:g} s) must be a whole multiple of "
                                f"simulation.timestep ({timestep:g} s)")
-    from harness.plant import INTEGRATORS
+    from el_harness.sim.plant import INTEGRATORS
 
     if not isinstance(sim["integrator"], str) or sim["integrator"] not in INTEGRATORS:
         near = difflib.get_close_matches(str(sim["integrator"]), list(INTEGRATORS), n=1, cutoff=0.3)

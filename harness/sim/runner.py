@@ -3,10 +3,10 @@
 Backends (``BACKENDS``):
 
 - ``engine``: MuJoCo ``mj_step``, controller sampled every control period and held
-  (``harness/engine_backend.py``);
+  (``harness/sim/engine_backend.py``);
 - ``engine-ode``: stiff scipy solver, MuJoCo ``mj_forward`` for the plant's accelerations;
 - ``analytic``: the same solver with the analytic model as the plant
-  (``harness/ode_backend.py``).
+  (``harness/sim/ode_backend.py``).
 
 The plant the backend simulates is the scenario's model with ``[model]`` variant changes and
 ``[disturbance.mismatch]``; the controller keeps the nominal analytic model (``[model]``
@@ -34,15 +34,16 @@ import mujoco
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
-from harness import capi
-from harness import closedloop as cl
-from harness import runlog, signals
-from harness import engine_backend as eb
-from harness import ode_backend as ob
-from harness.layout import Layout
-from harness.plant import Plant, load_plant, set_integrator
-from harness.errors import InputError
-from harness.scenario import Scenario, is_whole_steps
+from el_harness.sim import capi
+from el_harness.sim import closedloop as cl
+from el_harness.log import runlog
+from el_harness import signals
+from el_harness.sim import engine_backend as eb
+from el_harness.sim import ode_backend as ob
+from el_harness.log.layout import Layout
+from el_harness.sim.plant import Plant, load_plant, set_integrator
+from el_harness.errors import InputError
+from el_harness.sim.scenario import Scenario, is_whole_steps
 
 BACKENDS = ("engine", "engine-ode", "analytic")
 BLOCK_SECONDS = 0.05  # sim time per compiled block (progress, interrupts and log flushes between)
@@ -63,7 +64,7 @@ class RunResult:
     final_state: dict
     layout: Layout
     records: np.ndarray
-    """(n, layout.width) rows at the log rate (see harness.layout)."""
+    """(n, layout.width) rows at the log rate (see el_harness.log.layout)."""
     events: list
     log: str | None = None
     duration: float | None = None
@@ -235,7 +236,7 @@ def _initial_error(sc: Scenario, plant: Plant) -> list:
 
 def check_start(sc: Scenario, plant: Plant) -> None:
     """|e(0)| < ρ(0) and a law that is not already at its boundary, before any step."""
-    from harness.errors import InvalidParameter
+    from el_harness.errors import InvalidParameter
 
     ny = sc.ny
     nsig = sum(sc.law.signals(ny).values())
@@ -287,7 +288,7 @@ def engine_stop(sc: Scenario, code: int, t: float, warnings) -> tuple[str, str]:
     if code == eb.BOUNDARY:
         return "boundary", f"{sc.law.NAME}: gain denominator reached zero at t = {t:.6g} s"
     if code == eb.WARNING:
-        from harness.engine import WARNING_NAMES
+        from el_harness.sim.engine import WARNING_NAMES
 
         names = [WARNING_NAMES[i] for i, v in enumerate(warnings) if v]
         return "diverged", f"MuJoCo warning {', '.join(names)} at t = {t:.6g} s: the engine reset its state"
@@ -377,7 +378,7 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
              data.ctrl, data.qfrc_applied, cl.MODEL_IDS[sc.model], nominal.params.as_array(),
              true.params.as_array(), act, sc.law.LAW_ID, sc.law_params.as_array(ny), sc.reference, sc.noise,
              sc.u_max, sc.forces.bias, sc.forces.steps, sc.forces.tones, sc.u_guard)
-    from harness import engine
+    from el_harness.sim import engine
 
     warn0 = engine.warning_counts(data)
     nfev = [0]

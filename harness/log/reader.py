@@ -6,7 +6,7 @@ the MCAP magic at both ends, the footer, the summary CRC (footer) and the data-s
 summary's statistics (per-channel message counts, chunk, metadata, attachment counts, time
 range) and chunk/metadata/attachment indexes against what the data section holds; then each
 message's JSON, keys and widths, and ``log_time == round(t * 1e9)``. Any damage (truncation,
-bit flips, not an MCAP, garbage JSON, a missing channel) is a :class:`~harness.errors.LogError`
+bit flips, not an MCAP, garbage JSON, a missing channel) is a :class:`~el_harness.errors.LogError`
 naming the file and, where known, the offset, record, channel and message; never a short
 read.
 
@@ -33,8 +33,8 @@ from mcap.opcode import Opcode
 from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkIndex, Header,
                           Metadata, MetadataIndex, Schema, Statistics)
 
-from harness.errors import InputError, LogError
-from harness.logformat import (DATA_END_SIZE, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FOOTER_SIZE, MAGIC,
+from el_harness.errors import InputError, LogError
+from el_harness.log.format import (DATA_END_SIZE, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FOOTER_SIZE, MAGIC,
                                MESSAGE_ENCODING, MSG_HEADER, REC_HEADER, SCHEMA_ENCODING,
                                ChannelFormat, FormatError, attachment_crc_ok, chunk_data,
                                decode_event, decode_metadata, encode_metadata, fields_from_schema, iter_records,
@@ -76,7 +76,7 @@ def read_log(path, *, channels: Iterable[str] | None = None) -> LogData:
     """Reads a finished run log, checking every byte (see the module docstring).
 
     Args:
-        path: an ``.mcap`` written by :class:`~harness.logwriter.RunLogWriter` (or by
+        path: an ``.mcap`` written by :class:`~el_harness.log.writer.RunLogWriter` (or by
             :func:`recover`).
         channels: topics to decode (default: all); each must exist. Events are always read.
 
@@ -273,7 +273,7 @@ def recover(in_path, out_path, *, force: bool = False) -> Salvage:
     record promised and why the walk stopped; a surviving ``run`` record whose promised data
     are not all there gets status ``salvaged`` (the original under ``recorded_status``).
 
-    The output is written through :func:`harness.safeout.write_new`: an existing ``out_path``
+    The output is written through :func:`el_harness.safeout.write_new`: an existing ``out_path``
     is never replaced (with ``force``, only a regular file is), and the input is never
     opened for writing or deleted, whatever its name.
 
@@ -289,7 +289,7 @@ def recover(in_path, out_path, *, force: bool = False) -> Salvage:
         LogError: the input is not an MCAP (empty, no magic, no header) or cannot be read.
         InputError: the output exists, is not a regular file, or cannot be written.
     """
-    from harness import safeout
+    from el_harness import safeout
 
     in_path, out_path = pathlib.Path(in_path), pathlib.Path(out_path)
     safeout.check_target(out_path, force=force)  # before reading a possibly large input

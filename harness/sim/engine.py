@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from harness.errors import EngineError
+from el_harness.errors import EngineError
 
 WARNING_NAMES = tuple(mujoco.mjtWarning(i).name.removeprefix("mjWARN_") for i in range(mujoco.mjtWarning.mjNWARNING.value))
 

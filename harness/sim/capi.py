@@ -91,7 +91,7 @@ def require_jit(what: str) -> None:
     import numba
 
     if numba.config.DISABLE_JIT:
-        from harness.errors import InputError
+        from el_harness.errors import InputError
 
         raise InputError(f"{what} needs numba's compiler, and NUMBA_DISABLE_JIT=1 is set: the compiled loops "
                          f"call MuJoCo's C API and cannot run as Python (unset it; the analytic backend runs without)")
@@ -157,7 +157,7 @@ def time_view(data: mujoco.MjData) -> np.ndarray:
         for sentinel in (1234.5678, -0.25):
             data.time = sentinel
             if view[0] != sentinel:
-                raise RuntimeError("mjData.time is not where harness.capi expects it "
+                raise RuntimeError("mjData.time is not where el_harness.sim.capi expects it "
                                    f"(MuJoCo {mujoco.__version__}); the pinned version is required")
     finally:
         data.time = saved

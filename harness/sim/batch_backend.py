@@ -43,16 +43,17 @@ import numpy as np
 from numba import njit, objmode
 from numba.core.errors import NumbaWarning
 
-import models
-from controllers.kernels import law_time
-from harness import closedloop as cl
-from harness import capi
-from harness import engine_backend as eb
-from harness import runlog, runner
-from harness.errors import InputError
-from harness.plant import load_plant, variant_root
-from harness.scenario import Scenario
-from harness.views import head, row
+from el_harness import models
+from el_harness.controllers.kernels import law_time
+from el_harness.sim import closedloop as cl
+from el_harness.sim import capi
+from el_harness.sim import engine_backend as eb
+from el_harness.log import runlog
+from el_harness.sim import runner
+from el_harness.errors import InputError
+from el_harness.sim.plant import load_plant, variant_root
+from el_harness.sim.scenario import Scenario
+from el_harness.sim.views import head, row
 
 ENGINE_ERROR = max(eb.STATUS_TEXT) + 1
 """Stop code of a simulation MuJoCo raised an error in (``mju_error``; the batch keeps its state)."""
@@ -167,7 +168,7 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
                 running[s] = 0
                 continue
         if control:
-            # Per-simulation rows as borrowed views (harness.views: no reference counting).
+            # Per-simulation rows as borrowed views (el_harness.sim.views: no reference counting).
             dist_s = row(dist, s)
             cl.forces_eval(row(bias, s), head(fsteps, s, n_fsteps[s]), head(tones, s, n_tones[s]), t, dist_s)
             for j in range(nv):
@@ -370,7 +371,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     key = group_key(scenarios[0])
     for sc in scenarios[1:]:
         if group_key(sc) != key:
-            raise InputError("run_batch needs runs that share one compiled model (harness.batch_backend.group_key)")
+            raise InputError("run_batch needs runs that share one compiled model (el_harness.sim.batch_backend.group_key)")
     sc0 = scenarios[0]
     plants = _Plants(scenarios)
     nominal, base = plants.nominal, plants.base
@@ -616,7 +617,7 @@ def _step(batch, ids, run, errors: dict) -> None:
 
 def warm_up() -> None:
     """Compiles (or loads from numba's cache) the batch passes, e.g. before forking workers."""
-    from harness import scenario
+    from el_harness.sim import scenario
 
     sc = scenario.load("arm-nfctsm", ["logging.enabled=false"], duration=1e-5)
     # Two simulations: with one, mujoco.batch's bound (1, n) views count as C-contiguous and

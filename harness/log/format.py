@@ -44,7 +44,7 @@ from mcap.opcode import Opcode
 from mcap.records import Chunk
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
-from harness import __version__
+from el_harness import __version__
 
 MAGIC = b"\x89MCAP0\r\n"
 LIBRARY = f"el-harness/{__version__}; {LIBRARY_IDENTIFIER}"

@@ -22,9 +22,9 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from harness import engine
-from harness.identities import multisine
-from harness.plant import INTEGRATORS, Plant
+from el_harness.sim import engine
+from el_harness.validate.identities import multisine
+from el_harness.sim.plant import INTEGRATORS, Plant
 
 LADDER = (1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4, 1e-4)
 HOLD = 1e-2

@@ -5,7 +5,7 @@ the engine's state, its output is held in ``ctrl`` until the next control step, 
 states are advanced by forward Euler over the period (z ← z + h ż). The disturbance D(t)
 is written to ``qfrc_applied`` at every physics step (held over the step, like ``ctrl``).
 
-The loop runs in numba and calls ``mj_step`` through ``harness.capi``; per step it checks,
+The loop runs in numba and calls ``mj_step`` through ``el_harness.sim.capi``; per step it checks,
 at the cost of a few compares, that the state and input are finite, |u| is below the
 divergence guard, the engine's time advanced and no MuJoCo warning was raised (MuJoCo would
 otherwise reset the state silently). The Python driver runs blocks of steps, hands each
@@ -18,9 +18,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from harness import capi
-from harness import closedloop as cl
-from harness.views import borrow
+from el_harness.sim import capi
+from el_harness.sim import closedloop as cl
+from el_harness.sim.views import borrow
 
 OK, BOUNDARY, NONFINITE, GUARD, WARNING, TIME_STUCK = range(6)
 STATUS_TEXT = {BOUNDARY: "boundary", NONFINITE: "non-finite state or input", GUARD: "|u| beyond the divergence guard",
@@ -121,7 +121,7 @@ def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_app
     mismatch (``true_out``: then the true output is evaluated with ``tpar``).
 
     cols: int array of column starts [q, qvel, yd, yd1, yd2, y, ydot, e, edot, rho, margin,
-    u, dist, z, sig, law_margin, residual] (see harness.layout).
+    u, dist, z, sig, law_margin, residual] (see el_harness.log.layout).
     """
     nv = d_qpos.shape[0]
     ny = ref.shape[0]
@@ -160,7 +160,7 @@ def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applie
            h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
            out,
            meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, dist, M, c, g, p, e, yt, ydt, ft, binvt):
-    """run_block's loop, on borrowed views of its arrays (``harness.views``: the run_block frame
+    """run_block's loop, on borrowed views of its arrays (``el_harness.sim.views``: the run_block frame
     owns them for the whole call), so the inlined kernels take no atomic references per step."""
     d_qpos, d_qvel, d_qacc, d_ctrl = borrow(d_qpos), borrow(d_qvel), borrow(d_qacc), borrow(d_ctrl)
     d_applied, d_actuator, d_time, d_warn = borrow(d_applied), borrow(d_actuator), borrow(d_time), borrow(d_warn)

@@ -19,10 +19,10 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from harness import engine
-from harness.checks import CheckResult, Control
-from harness.crosscheck import EngineSamples
-from harness.plant import Plant
+from el_harness.sim import engine
+from el_harness.validate.checks import CheckResult, Control
+from el_harness.validate.crosscheck import EngineSamples
+from el_harness.sim.plant import Plant
 
 SPD_TOLERANCE = 1e-12
 SPD_REASON = ("both sides fill M from one expression per entry pair; asymmetry beyond "

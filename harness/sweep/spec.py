@@ -27,7 +27,7 @@ logarithm (and plots use log axes).
 Every run is keyed (``Run.key``, ``run_key``) by a hash of what its result depends on: its
 fully resolved scenario (``Scenario.config``: the base file as it reads now, ``[set]``, the
 varied values, duration and log rate, every default filled in), the backend, and the hash of
-the harness's sources (``harness._numba_cache.sources_sha256``: the same files, Python and
+the harness's sources (``el_harness._numba_cache.sources_sha256``: the same files, Python and
 the models' MJCF, that key numba's cache). A resumed sweep reuses a finished row only under the same key, so an edit of
 the base scenario file, of a default, or of the code reruns the run instead of reporting the
 old result as done. Not the git commit: uncommitted edits change results too, and a commit
@@ -52,8 +52,9 @@ from typing import Any
 
 import numpy as np
 
-from harness import _numba_cache, runner, scenario
-from harness.errors import HarnessError, InputError
+from el_harness import _numba_cache
+from el_harness.sim import runner, scenario
+from el_harness.errors import HarnessError, InputError
 
 TOP_KEYS = ("base", "backend", "duration", "log_rate_hz", "scheduler", "workers", "batch_size", "batch_threads",
             "collect", "plots", "set", "params")
@@ -458,8 +459,8 @@ def validate(spec: SweepSpec, runs: list[Run] | None = None) -> list:
     Raises:
       InputError: naming the run, its values and the key at fault.
     """
-    from harness import batch_backend
-    from harness.plant import load_plant
+    from el_harness.sim import batch_backend
+    from el_harness.sim.plant import load_plant
 
     runs = spec.runs() if runs is None else runs
     nominal: dict = {}

@@ -26,7 +26,7 @@ Failures never lose a row: a run that diverges is a row with its status, an exce
 worker is an ``error`` row with a one-line message, a worker process that dies has its
 runs retried (split one per task) and, after ``MAX_ATTEMPTS``, reported as ``error``.
 
-Stop signals (``harness.signals``): SIGINT and SIGTERM alike. The first stops handing out
+Stop signals (``el_harness.signals``): SIGINT and SIGTERM alike. The first stops handing out
 work, forwards the same signal to the local workers and waits for the runs in flight (they
 stop at their next block with status ``interrupted``, which a rerun runs again; a task a
 worker takes after the signal starts nothing; on Dask, tasks not yet started are cancelled and
@@ -43,7 +43,7 @@ in one line (exit 2) having left nothing in OUT.
 
 Every run leaves an MCAP log ``OUT/logs/<index>-<key>.mcap``; the sweep writes
 ``OUT/results.csv``, ``OUT/results.jsonl`` and summary figures ``OUT/plots/*.png``
-(``harness.sweepplots``). With Dask, workers write logs to the same path on their own
+(``el_harness.sweep.plots``). With Dask, workers write logs to the same path on their own
 machine (use a shared file system for a remote cluster).
 """
 
@@ -62,12 +62,14 @@ import threading
 import time
 from pathlib import Path
 
-from harness import signals
+from el_harness import signals
 
 signals.shield_forkserver()  # first: this module is the forkserver's preload (_Local), see there
 
-from harness import _numba_cache, runlog, safeout, sweepspec, sweeptable  # noqa: E402
-from harness.errors import HarnessError, InputError  # noqa: E402
+from el_harness import _numba_cache, safeout
+from el_harness.log import runlog
+from el_harness.sweep import spec as sweepspec, table as sweeptable  # noqa: E402
+from el_harness.errors import HarnessError, InputError  # noqa: E402
 
 MAX_ATTEMPTS = 3
 """Tries of a run whose worker process died (a crash that repeats is the run's, not bad luck)."""
@@ -145,7 +147,7 @@ def _interrupted(item: RunItem) -> dict:
 
 def execute(task: Task) -> list[dict]:
     """Runs a task in a worker; every run gives a row, whatever happens to it."""
-    from harness import batch_backend, runner, scenario
+    from el_harness.sim import batch_backend, runner, scenario
 
     rows, ready = [], []
     for item in task.runs:
@@ -182,7 +184,7 @@ def plan(spec: sweepspec.SweepSpec, todo: list, workers: int, log_dir: Path) -> 
     Args:
       todo: (Run, Scenario) pairs.
     """
-    from harness import batch_backend
+    from el_harness.sim import batch_backend
 
     def item(run, sc) -> RunItem:
         return RunItem(run.index, run.key, dict(run.values), tuple(spec.overrides(run)))
@@ -218,9 +220,9 @@ class _Local:
         methods = multiprocessing.get_all_start_methods()
         ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
         if ctx.get_start_method() == "forkserver":
-            # importing harness.sweep there also keeps the forkserver through a stop signal to the
+            # importing el_harness.sweep.execute there also keeps the forkserver through a stop signal to the
             # process group (signals.shield_forkserver)
-            ctx.set_forkserver_preload(["harness.sweep", "harness.batch_backend"])
+            ctx.set_forkserver_preload(["el_harness.sweep.execute", "el_harness.sim.batch_backend"])
         self.workers = workers
         self._ctx = ctx
         self.pool = self._new()
@@ -388,7 +390,7 @@ class _Stop:
     sweep stops handing out work and finishes), the second raises KeyboardInterrupt while there
     are runs to abandon (``abandonable``: the warm-up and the pool's life), later ones, and any
     once the pool is closed (the rows are in; the table and summary take moments), are only
-    noted. Each is noted in ``harness.signals`` (the exit code says which came), and so is one
+    noted. Each is noted in ``el_harness.signals`` (the exit code says which came), and so is one
     that a run in this process caught itself (``runner.Interrupt`` during the warm-up): every
     signal noted since entry counts."""
 
@@ -428,7 +430,7 @@ def _warm_up(spec: sweepspec.SweepSpec, scenarios: list) -> None:
     numba's cache instead of each compiling them at the same time."""
     import dataclasses as dc
 
-    from harness import batch_backend, runner
+    from el_harness.sim import batch_backend, runner
 
     if spec.backend == "engine" and spec.batch_size > 1:
         batch_backend.warm_up()
@@ -611,7 +613,7 @@ def _run_locked(spec, out: Path, runs, scenarios, scheduler, n_local, progress, 
         csv_path, jsonl_path = sweeptable.write_tables(out, table, [p.key for p in spec.params])
         figures = []
         if spec.plots and table:
-            from harness import sweepplots
+            from el_harness.sweep import plots as sweepplots
 
             figures = [str(p) for p in sweepplots.figures(spec, table, out / "plots")]
         signalled = stop.flag

@@ -4,7 +4,7 @@ One command runs every part on the ``analytic`` and ``engine-ode`` backends and 
 ``engine`` backend at the control period each registered scenario holds, logs every run to
 MCAP, measures the largest stable control period per controller and scenario, runs the
 engine-accuracy study, redraws the paper's figures from the logs and writes ``report.md``
-and a self-contained ``report.html`` with the claims table (``harness/claims.py``).
+and a self-contained ``report.html`` with the claims table (``harness/reproduce/claims.py``).
 
 Runs (nominal and disturbed case each; the scenario files state every choice):
 
@@ -31,7 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness import claims, signals
+from el_harness.reproduce import claims
+from el_harness import signals
 
 BACKENDS = ("analytic", "engine-ode", "engine")
 CASES = ("nominal", "disturbed")
@@ -98,7 +99,7 @@ def _derived(result, sc) -> dict:
 
 
 def _run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
-    from harness import runner, scenario
+    from el_harness.sim import runner, scenario
 
     t0 = time.perf_counter()
     try:
@@ -114,7 +115,7 @@ def _run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
 
 
 def _period_job(name: str, horizon: float) -> dict:
-    from harness import periods, scenario
+    from el_harness.sim import periods, scenario
 
     sc = scenario.load(name, [], horizon)
     try:
@@ -127,8 +128,8 @@ def _period_job(name: str, horizon: float) -> dict:
 
 
 def _accuracy_job() -> dict:
-    from harness import accuracy
-    from harness.plant import load_plant
+    from el_harness.validate import accuracy
+    from el_harness.sim.plant import load_plant
 
     return {name: accuracy.study(load_plant(name)).to_json() for name in ("two_link_arm", "mass_on_car")}
 
@@ -191,7 +192,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
             "accuracy": acc}
     data["verdicts"] = [_verdict_json(v) for v in evaluate_claims(data["runs"], cfg["tf"])]
     data["agreement"] = agreement(data["runs"])
-    from harness import report
+    from el_harness.reproduce import report
 
     data["figures"] = report.figures(data, out_dir)
     (out_dir / "report.json").write_text(json.dumps(data, indent=2, default=_json_default))
@@ -232,7 +233,7 @@ def _verdict_json(v) -> dict:
 
 def agreement(runs: list[dict]) -> list[dict]:
     """Per (key, case): max |Δe| of engine-ode and engine against analytic, on the log grid."""
-    from harness.mcaplog import read_log
+    from el_harness.log import read_log
 
     by = {}
     for r in runs:

@@ -1,4 +1,4 @@
-"""Writing a run log: :class:`RunLogWriter` (format in :mod:`harness.logformat`).
+"""Writing a run log: :class:`RunLogWriter` (format in :mod:`el_harness.log.format`).
 
 The file is written as ``<name>.mcap.partial`` and renamed to ``<name>.mcap`` by
 :meth:`RunLogWriter.close` once the MCAP summary and footer are on disk, so a file without
@@ -12,7 +12,7 @@ time) when channels are written in step, as the runner does (every channel's blo
 time span before the next span). ``recover`` turns the unfinished file back into a valid
 MCAP with every complete chunk.
 
-Errors: every failure is a :class:`~harness.errors.LogError` with one line naming the file.
+Errors: every failure is a :class:`~el_harness.errors.LogError` with one line naming the file.
 After an OS error (ENOSPC, EIO, ...) the writer writes nothing more, so the ``.partial`` file
 stays a byte prefix of a valid MCAP and ``recover`` can salvage it.
 
@@ -40,12 +40,12 @@ import numpy as np
 from mcap.opcode import Opcode
 from mcap.records import MessageIndex
 
-from harness.errors import LogError
-from harness.logformat import (COMPRESSIONS, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FIELD_NAME, LEVELS, LIBRARY,
+from el_harness.errors import LogError
+from el_harness.log.format import (COMPRESSIONS, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FIELD_NAME, LEVELS, LIBRARY,
                                MESSAGE_ENCODING, PROFILE, SCHEMA_ENCODING, TOPIC_NAME,
                                ChannelFormat, channel_format, encode_event, encode_metadata, event_schema,
                                log_times, open_mcap_writer)
-from harness.safeout import fsync_dir
+from el_harness.safeout import fsync_dir
 
 _os_write = os.write  # tests replace this to simulate a full disk
 _DRAIN_BYTES = 8 << 20

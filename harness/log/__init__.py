@@ -1,6 +1,6 @@
 """Run logs as MCAP files: the one import for writing, reading and salvaging them.
 
-    from harness.mcaplog import RunLogWriter, read_log, read_summary, recover
+    from el_harness.log import RunLogWriter, read_log, read_summary, recover
 
     with RunLogWriter(pathlib.Path("logs/run.mcap"), flush_interval=0.5) as log:
         log.add_channel("/state", {"q": 2, "qvel": 2})
@@ -9,14 +9,14 @@
         log.event(t[-1], "INFO", "runner", "done")
     data = read_log("logs/run.mcap")                    # data.channels["/state"]["q"]: (n, 2)
 
-Modules: :mod:`harness.logformat` (the format: JSON messages with Foxglove-plottable
-schemas, exact float encoding, CRC coverage), :mod:`harness.logwriter` (writing, crash
-safety), :mod:`harness.logreader` (checked reading, the summary, salvage). Every failure is a
-:class:`~harness.errors.LogError`. ``docs/foxglove_layout.json`` is a Foxglove layout for
+Modules: :mod:`el_harness.log.format` (the format: JSON messages with Foxglove-plottable
+schemas, exact float encoding, CRC coverage), :mod:`el_harness.log.writer` (writing, crash
+safety), :mod:`el_harness.log.reader` (checked reading, the summary, salvage). Every failure is a
+:class:`~el_harness.errors.LogError`. ``docs/foxglove_layout.json`` is a Foxglove layout for
 these logs.
 """
 
-from harness.logreader import LogData, Salvage, read_log, read_summary, recover
-from harness.logwriter import RunLogWriter
+from el_harness.log.reader import LogData, Salvage, read_log, read_summary, recover
+from el_harness.log.writer import RunLogWriter
 
 __all__ = ["LogData", "RunLogWriter", "Salvage", "read_log", "read_summary", "recover"]

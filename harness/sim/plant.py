@@ -16,9 +16,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-import models
-from harness.errors import ModelError
-from models import base
+from el_harness import models
+from el_harness.errors import ModelError
+from el_harness.models import base
 
 
 @dataclasses.dataclass(frozen=True)

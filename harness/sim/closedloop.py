@@ -1,7 +1,7 @@
 """Compiled pieces of one closed-loop evaluation, shared by every backend.
 
-The engine loop (``harness/engine_backend.py``) and the ODE right-hand sides
-(``harness/ode_backend.py``) call the same functions, so the three backends differ only in
+The engine loop (``harness/sim/engine_backend.py``) and the ODE right-hand sides
+(``harness/sim/ode_backend.py``) call the same functions, so the three backends differ only in
 how the plant is advanced:
 
 - ``plant_output``: the controller's nominal output map (y, ẏ, f, B⁻¹) by model id;
@@ -25,8 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
-from controllers.kernels import law_given_time, law_time
-from models import mass_on_car, two_link_arm
+from el_harness.controllers.kernels import law_given_time, law_time
+from el_harness.models import mass_on_car, two_link_arm
 
 MODEL_IDS = {"two_link_arm": 0, "mass_on_car": 1}
 NY = {"two_link_arm": 2, "mass_on_car": 1}

@@ -59,8 +59,8 @@ import stat
 import sys
 from pathlib import Path
 
-from harness import safeout
-from harness.errors import InputError
+from el_harness import safeout
+from el_harness.errors import InputError
 
 MANIFEST = "sweep.json"
 SUPERSEDED = "superseded.jsonl"

@@ -17,9 +17,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from harness import runner
-from harness.errors import InputError
-from harness.scenario import Scenario, whole_steps
+from el_harness.sim import runner
+from el_harness.errors import InputError
+from el_harness.sim.scenario import Scenario, whole_steps
 
 RESOLUTION = 1.1
 DEFAULT_BOUNDS = (1e-7, 1e-2)

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from harness.mcaplog import read_log  # noqa: E402
+from el_harness.log import read_log  # noqa: E402
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
 E_FLOOR = 1e-14      # |e| axes are logarithmic; exact zeros are drawn at this floor
@@ -213,7 +213,7 @@ def markdown(data: dict) -> str:
                                                              f"{r['spec']['backend']}: {r['message']}" for r in errors] + [""]
 
     lines += ["## Claims", "",
-              "Each claim's metric, rule and conditions are fixed in `harness/claims.py` before any run; the "
+              "Each claim's metric, rule and conditions are fixed in `harness/reproduce/claims.py` before any run; the "
               "verdict is computed from the measured metrics below (analytic = continuous-time reference, "
               "engine = MuJoCo with the sampled controller).", ""]
     rows = []

@@ -12,7 +12,7 @@ Everything here is described in the scenario (``[disturbance]``) and logged with
   plant only, the controller keeps the nominal analytic model;
 - actuator limits ``u_max`` (saturation of every input).
 
-All of it compiles to tone/step/bias arrays evaluated by ``harness.closedloop`` at any t.
+All of it compiles to tone/step/bias arrays evaluated by ``el_harness.sim.closedloop`` at any t.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from harness.errors import InvalidParameter
+from el_harness.errors import InvalidParameter
 
 KINDS = ("none", "constant", "step", "sinusoid", "multisine", "noise")
 MAX_MAGNITUDE = 1e10  # beyond this MuJoCo resets the state; reject before any step
