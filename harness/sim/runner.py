@@ -112,12 +112,12 @@ def plants(sc: Scenario, mjcf_xml: str | None = None, nominal_xml: str | None = 
     if nominal_xml is not None:
         nominal = load_plant(sc.model, xml=nominal_xml)
     else:
-        nominal = load_plant(sc.model, variant=sc.variant)
+        nominal = load_plant(sc.model, mjcf_path=sc.mjcf_path, variant=sc.variant)
     if mjcf_xml is not None:
         true = load_plant(sc.model, xml=mjcf_xml, timestep=sc.timestep, integrator=sc.integrator)
     else:
-        true = load_plant(sc.model, variant={**sc.variant, **sc.mismatch}, timestep=sc.timestep,
-                          integrator=sc.integrator)
+        true = load_plant(sc.model, mjcf_path=sc.mjcf_path, variant={**sc.variant, **sc.mismatch},
+                          timestep=sc.timestep, integrator=sc.integrator)
     return nominal, true
 
 

@@ -15,6 +15,7 @@ import codecs
 import copy
 import dataclasses
 import difflib
+import hashlib
 import json
 import math
 import os
@@ -162,6 +163,8 @@ class Scenario:
     log_enabled: bool
     notes: tuple[str, ...] = ()
     """What ``resolve(..., from_log=True)`` dropped from a log's record, one line each (empty otherwise)."""
+    mjcf_path: Path | None = None
+    """The plant's own MJCF file (``[model] mjcf``), absolute; None: the registered model's."""
 
     @property
     def ny(self) -> int:
@@ -232,14 +235,16 @@ def load(name_or_path: str, overrides: list[str] | None = None, duration: float 
     """Loads a registered scenario by name or a TOML file, applies ``--set`` overrides."""
     reg = registered()
     if name_or_path in reg:
-        raw, name = load_file(reg[name_or_path]), name_or_path
+        path, name = reg[name_or_path], name_or_path
     elif name_or_path.endswith(".toml") or Path(name_or_path).exists():
         path = Path(name_or_path)
-        raw, name = load_file(path), path.stem
+        name = path.stem
     else:
         near = difflib.get_close_matches(name_or_path, list(reg), n=1)
         hint = f"; did you mean {near[0]!r}?" if near else ""
         raise InputError(f"unknown scenario {name_or_path!r}{hint} (see 'harness list')")
+    raw = load_file(path)
+    _anchor_mjcf(raw, path.parent)
     for item in overrides or []:
         apply_override(raw, item)
     if duration is not None:
@@ -290,8 +295,9 @@ def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
     if "name" not in model_t:
         raise InputError("[model] needs name = 'two_link_arm' or 'mass_on_car'")
     mod = models.get(model_t["name"])
-    _check_keys(model_t, ("name", *mod.VARIANT_KEYS), "model.")
-    variant = {k: v for k, v in model_t.items() if k != "name"}
+    _check_keys(model_t, ("name", *MJCF_KEYS, *mod.VARIANT_KEYS), "model.")
+    mjcf_path, mjcf_sha256 = _mjcf_file(model_t, from_log)
+    variant = {k: v for k, v in model_t.items() if k not in ("name", *MJCF_KEYS)}
     nv = mod.NV
     nu = len(mod.ACTUATED)
 
@@ -395,7 +401,8 @@ def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
 
     config = {
         "meta": meta,
-        "model": {"name": mod.NAME, **variant},
+        "model": {"name": mod.NAME, **({"mjcf": str(mjcf_path), "mjcf_sha256": mjcf_sha256} if mjcf_path else {}),
+                  **variant},
         "initial": {"qpos": qpos0.tolist(), "qvel": qvel0.tolist()},
         "reference": {"kind": "sinusoid", **{k: reference[:, j].tolist() for j, k in
                                              enumerate(("amplitude", "omega", "phase", "offset"))}},
@@ -410,7 +417,57 @@ def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
                     u_max=u_max, qpos0=qpos0, qvel0=qvel0, duration=duration, timestep=timestep,
                     control_period=period, integrator=sim["integrator"], method=sim["method"],
                     rtol=rtol, atol=atol, u_guard=u_guard, log_rate_hz=rate, log_enabled=log["enabled"],
-                    notes=notes)
+                    notes=notes, mjcf_path=mjcf_path)
+
+
+MJCF_KEYS = ("mjcf", "mjcf_sha256")
+"""``[model]`` keys naming the plant's own MJCF file instead of the registered one: ``mjcf``, a
+path (relative to the scenario file; on ``--set``, to the working folder), and ``mjcf_sha256``,
+its hash, which the resolved scenario records (so a sweep's resume key and a log say which
+file ran) and which, written in a scenario, pins the file: another content is an error."""
+MAX_MJCF_BYTES = 64 << 20
+"""Largest MJCF file read for its hash: models are kB to a few MB; the cap stops a mistaken
+path (a device, a disk image) from being read whole."""
+
+
+def _mjcf_file(model_t: dict, from_log: bool) -> tuple[Path | None, str | None]:
+    """(absolute path, SHA-256) of ``[model] mjcf``, or (None, None) without one."""
+    if "mjcf" not in model_t:
+        if "mjcf_sha256" in model_t:
+            raise InputError("model.mjcf_sha256 pins the file named by model.mjcf, which is not given")
+        return None, None
+    value, pinned = model_t["mjcf"], model_t.get("mjcf_sha256")
+    if not isinstance(value, str) or not value.strip():
+        raise InputError(f"model.mjcf must be the path of an MJCF file, got {_short(value)}")
+    if pinned is not None and not (isinstance(pinned, str) and re.fullmatch(r"[0-9a-f]{64}", pinned)):
+        raise InputError(f"model.mjcf_sha256 must be 64 lowercase hex digits, got {_short(pinned)}")
+    path = Path(value).expanduser()
+    path = path if path.is_absolute() else Path.cwd() / path
+    if from_log:  # a log re-runs its attached MJCF; the file need not exist any more
+        return path, pinned
+    try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            raise InputError(f"model.mjcf: {path} is not a regular file")
+        if os.path.getsize(path) > MAX_MJCF_BYTES:
+            raise InputError(f"model.mjcf: {path} is larger than {MAX_MJCF_BYTES >> 20} MiB")
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    except FileNotFoundError:
+        raise InputError(f"model.mjcf: no such file {path}") from None
+    except OSError as e:
+        raise InputError(f"model.mjcf: cannot read {path}: {e.strerror or e}") from None
+    if pinned is not None and pinned != digest:
+        raise InputError(f"model.mjcf: {path} has sha256 {digest[:12]}…, not the {pinned[:12]}… "
+                         f"model.mjcf_sha256 pins")
+    return path, digest
+
+
+def _anchor_mjcf(raw: dict, folder: Path) -> None:
+    """A scenario file's relative ``[model] mjcf`` made absolute against the file's folder."""
+    model_t = raw.get("model")
+    if isinstance(model_t, dict) and isinstance(model_t.get("mjcf"), str):
+        path = Path(model_t["mjcf"]).expanduser()
+        if not path.is_absolute() and model_t["mjcf"].strip():
+            model_t["mjcf"] = str(folder.resolve() / path)
 
 
 def _drop_removed(raw: dict) -> tuple[str, ...]:
