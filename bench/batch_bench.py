@@ -46,8 +46,8 @@ from el_harness.sim.views import borrow, row
 
 
 @njit(cache=True, error_model="numpy")
-def _controller_only(nstep, h, K, model_id, mpar, law_id, lpar, ref, noise, u_max, qpos, qvel, z, u, u_prev,
-                     per, glob, rho_T, t_final, work):
+def _controller_only(nstep, h, K, plant, mpar, law, lpar, ref, noise, u_max, qpos, qvel, z, u, u_prev,
+                     per, glob, rho_T, t_final, work, nom):
     """The law's arithmetic per simulation at every control step (step % K == 0), without the engine.
 
     Every array is a borrowed view (``el_harness.sim.views``), as in ``batch_backend.pre_step``, so
@@ -59,18 +59,18 @@ def _controller_only(nstep, h, K, model_id, mpar, law_id, lpar, ref, noise, u_ma
     mpar, lpar, ref, noise, u_max = borrow(mpar), borrow(lpar), borrow(ref), borrow(noise), borrow(u_max)
     meas, y, ydot, yd, yd1, yd2, f, e = (borrow(work[0]), borrow(work[1]), borrow(work[2]), borrow(work[3]),
                                          borrow(work[4]), borrow(work[5]), borrow(work[6]), borrow(work[7]))
-    binv, zdot, sg = borrow(work[8]), borrow(work[9]), borrow(work[10])
+    zdot, sg, nom = borrow(work[9]), borrow(work[10]), cl.borrow_nominal(nom)
     acc = 0.0
     for k in range(0, nstep, K):
         t = k * h
         # One reference and one set of the law's terms of t alone per step, as the batch pass
         # evaluates them for simulations sharing their parameters.
         cl.reference_eval(ref, t, yd, yd1, yd2)
-        tt = law_time(law_id, lpar, ny, t)
+        tt = law_time(law, lpar, ny, t)
         for s in range(nsim):
             u_s = row(u, s)
-            m = cl.controller_given_time(model_id, mpar, law_id, lpar, tt, noise, u_max, t, row(qpos, s),
-                                         row(qvel, s), row(z, s), meas, y, ydot, yd, yd1, yd2, f, binv, u_s, zdot, sg)
+            m = cl.controller_given_time(plant, mpar, law, lpar, tt, noise, u_max, t, row(qpos, s),
+                                         row(qvel, s), row(z, s), meas, y, ydot, yd, yd1, yd2, nom, u_s, zdot, sg)
             for i in range(ny):
                 e[i] = y[i] - yd[i]
             cl.metrics_update(row(per, s), row(glob, s), t, K * h, e, sg[sg.shape[0] - 1], rho_T, u_s, row(u_prev, s),
@@ -164,17 +164,18 @@ def main():
         glob = np.stack([cl.new_metrics(ny)[1] for _ in range(args.nsim)])
         z = np.zeros((args.nsim, base.law.state_size(ny)))
         u, u_prev = np.zeros((args.nsim, model.nu)), np.zeros((args.nsim, model.nu))
-        fixed = (cl.MODEL_IDS[base.model], nominal.params.as_array(), base.law.LAW_ID, base.law_params.as_array(ny),
+        fixed = (base.plant_tag, nominal.params.as_array(), base.law_tag, base.law_params.as_array(ny),
                  base.reference, base.noise, base.u_max)
         nsig = sum(base.law.signals(ny).values())
         work = (np.empty(2 * model.nv), *(np.empty(ny) for _ in range(7)), np.empty((model.nu, ny)),
                 np.empty(z.shape[1]), np.empty(nsig))
+        nom = cl.nominal_scratch(model.nv, model.nu, ny, runner.actuation(nominal))
         K = base.steps_per_control
         _controller_only(2, base.timestep, K, *fixed, qpos[:2], qvel[:2], z[:2].copy(), u[:2].copy(),
-                         u_prev[:2].copy(), per[:2].copy(), glob[:2].copy(), 0.01, 1.0, work)
+                         u_prev[:2].copy(), per[:2].copy(), glob[:2].copy(), 0.01, 1.0, work, nom)
         t0 = time.perf_counter()
         _controller_only(args.steps, base.timestep, K, *fixed, qpos, qvel, z, u, u_prev, per, glob,
-                         float(base.law_params.rho_T), 0.9 * duration, work)
+                         float(base.law_params.rho_T), 0.9 * duration, work, nom)
         best_ctrl = min(best_ctrl, time.perf_counter() - t0)
 
     n = args.nsim * args.steps

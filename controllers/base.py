@@ -7,15 +7,8 @@ explicit: the continuous-time backends integrate ż with the plant, the engine b
 advances z by forward Euler over each control period (``z + h ż``), and a batch of runs is a
 leading axis. One compiled kernel per law serves all three paths (``controllers.kernels``).
 
-Each law module defines:
-
-- ``Params``: frozen, validated at construction (``InvalidParameter`` naming the field,
-  the value and the allowed range); ``as_array(ny)`` packs it for the kernel;
-- ``state_size(ny)``, ``initial_state(ny)``, ``signals(ny)`` (name -> width of the internal
-  signals the kernel writes, in order), ``LAW_ID`` (its branch in the compiled dispatch);
-- ``kernel(par, t, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sig) -> margin``: writes u,
-  ż and the signals; returns the distance to the law's own singular boundary (> 0 inside;
-  <= 0 means the gain denominator reached zero and the run must stop with ``boundary``).
+What each law module provides, and the bundles its kernel receives, is the contract in
+``controllers/contract.py``.
 """
 
 from __future__ import annotations

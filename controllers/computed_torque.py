@@ -18,7 +18,6 @@ from el_harness.controllers.band import BandParams
 from el_harness.controllers.base import no_initial_state, no_state_names, no_state_size, per_output, positive
 from el_harness.controllers.performance import rho
 
-LAW_ID = 4
 NAME = "computed-torque"
 
 
@@ -60,8 +59,10 @@ def time_terms(par, ny, t):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
-    """One evaluation, given ``tt = time_terms(par, ny, t)``."""
+def kernel(par, tt, x, ref, nom, z, out):
+    """One evaluation, given ``tt = time_terms(par, ny, t)`` (``controllers/contract.py``)."""
+    y, ydot, yd, yd1, yd2 = x.y, x.ydot, ref.yd, ref.yd1, ref.yd2
+    f, binv, u, zdot, sg = nom.f, nom.binv, out.u, out.zdot, out.sg
     ny = y.shape[0]
     sg[ny] = tt[0]
     v = np.empty(ny)

@@ -20,7 +20,6 @@ from numba import njit
 from el_harness.controllers import funnel
 from el_harness.controllers.funnel import FunnelParams, alpha_gain, norm2
 
-LAW_ID = 3
 NAME = "funnel-hackl2013"
 state_size, initial_state, state_names = funnel.state_size, funnel.initial_state, funnel.state_names
 time_params, time_terms = funnel.time_params, funnel.time_terms
@@ -48,8 +47,10 @@ def signals(ny: int) -> dict[str, int]:
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
-    """One evaluation, given ``tt = time_terms(par, ny, t)``."""
+def kernel(par, tt, x, ref, nom, z, out):
+    """One evaluation, given ``tt = time_terms(par, ny, t)`` (``controllers/contract.py``)."""
+    y, ydot, yd, yd1, yd2 = x.y, x.ydot, ref.yd, ref.yd1, ref.yd2
+    f, binv, u, zdot, sg = nom.f, nom.binv, out.u, out.zdot, out.sg
     ny = y.shape[0]
     ps, phi = tt[0], tt[2]
     sg[3] = tt[1]

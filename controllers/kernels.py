@@ -1,51 +1,72 @@
-"""Compiled dispatch over the registered laws: one entry point for every backend.
+"""Compiled dispatch over the laws: one entry point for every backend.
 
-A law's evaluation is split in two: ``law_time(law_id, ...)`` (the terms that depend on t
-alone, such as ρ(t) and ψ(t), a 3-tuple) and ``law_given_time(law_id, ...)`` (the rest, the
-law's kernel). numba compiles each if-chain once, so the engine loop, the ODE right-hand side
-(both through ``closedloop.controller_eval``, which calls the two in a row) and batched runs
-share one compiled law; the batch pass evaluates ``law_time`` once per batch step for the
-simulations whose ``time_params`` entries are the same bits, which gives the same values as
-each evaluating its own.
-
-A dispatch never falls through: an id without a branch raises (once the last branch ran
-computed torque for any unknown id: a registration mistake became another law's physics).
+A law's evaluation is split in two: ``law_time(law, ...)`` (the terms that depend on t alone,
+such as ρ(t) and ψ(t), a 3-tuple) and ``law_given_time(law, ...)`` (the rest, the law's
+kernel). ``law`` is the law's tag (``controllers.tag``): numba resolves these calls when it
+compiles a loop for that tag's type, so the engine loop, the ODE right-hand side and batched
+runs each call the law's own kernel directly. There are no ids: a law that is not
+registered cannot be compiled against, and no branch can run another law's physics.
 ``tests/test_dispatch.py`` walks every registered law through both entry points.
 """
 
 from __future__ import annotations
 
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
-from el_harness.controllers import computed_torque, funnel_bir2021, funnel_blr2018, funnel_hackl2013, nfctsm
+from el_harness import _tags, controllers
+from el_harness.controllers import contract
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def law_time(law_id, par, ny, t):
-    """(a, b, c): what law ``law_id``'s kernel needs of t alone (the law's ``time_terms``)."""
-    if law_id == 0:
-        return nfctsm.time_terms(par, ny, t)
-    if law_id == 1:
-        return funnel_blr2018.time_terms(par, ny, t)
-    if law_id == 2:
-        return funnel_bir2021.time_terms(par, ny, t)
-    if law_id == 3:
-        return funnel_hackl2013.time_terms(par, ny, t)
-    if law_id == 4:
-        return computed_torque.time_terms(par, ny, t)
-    raise ValueError("law_time: no compiled law has this LAW_ID")
+def _law(tag):
+    law = controllers.by_tag(tag.instance_class) if isinstance(tag, types.BaseNamedTuple) else None
+    if law is None:
+        raise TypeError(f"not the tag of a registered law: {tag}")
+    return law
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def law_given_time(law_id, par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg):
-    if law_id == 0:
-        return nfctsm.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
-    if law_id == 1:
-        return funnel_blr2018.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
-    if law_id == 2:
-        return funnel_bir2021.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
-    if law_id == 3:
-        return funnel_hackl2013.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
-    if law_id == 4:
-        return computed_torque.kernel(par, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
-    raise ValueError("law_given_time: no compiled law has this LAW_ID")
+def law_time(law, par, ny, t):
+    """(a, b, c): what ``law``'s kernel needs of t alone (the law's ``time_terms``)."""
+    return _time(law, par, ny, t)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def law_given_time(law, par, tt, x, ref, nom, z, out):
+    """The law's ``kernel`` (``controllers/contract.py``): writes out.u, out.zdot, out.sg; the margin."""
+    return _given_time(law, par, tt, x, ref, nom, z, out)
+
+
+@njit(cache=True, inline="always")
+def uses_dynamics(law):
+    """Whether ``law`` reads the nominal model's M, c, g, p (a compile-time constant)."""
+    return _uses_dynamics(law)
+
+
+# The stubs numba resolves per tag type (overloads compiled on their own: _tags.forwarder says
+# why); Python never calls them.
+def _time(law, par, ny, t):
+    raise NotImplementedError
+
+
+def _given_time(law, par, tt, x, ref, nom, z, out):
+    raise NotImplementedError
+
+
+def _uses_dynamics(law):
+    raise NotImplementedError
+
+
+@overload(_time, inline="never")
+def _law_time(law, par, ny, t):
+    return _tags.forwarder(_law(law).time_terms, "law, par, ny, t", "par, ny, t")
+
+
+@overload(_given_time, inline="never")
+def _law_given_time(law, par, tt, x, ref, nom, z, out):
+    return _tags.forwarder(_law(law).kernel, "law, par, tt, x, ref, nom, z, out", "par, tt, x, ref, nom, z, out")
+
+
+@overload(_uses_dynamics, inline="never")
+def _law_uses_dynamics(law):
+    return _tags.forwarder(bool(contract.option(_law(law), "USES_DYNAMICS")), "law", None)

@@ -72,6 +72,15 @@ def _configure() -> None:
                          f"{fallback} instead (set XDG_CACHE_HOME or NUMBA_CACHE_DIR to choose)\n")
         chosen = str(fallback)
     os.environ["NUMBA_CACHE_DIR"] = chosen  # also for worker processes, which inherit it
+    if "numba" in sys.modules:
+        # numba read its configuration when it was imported, before this: a script that imports
+        # numba first would have every kernel decorated from now on cache beside its source
+        # (``__pycache__``), keyed on that one file's stamp (stale kernels, and entries of a
+        # former layout that no longer import). The compiler rereads the environment only when
+        # it compiles, after the decorations chose their cache folders.
+        from numba.core import config
+
+        config.CACHE_DIR = chosen
 
 
 _configure()

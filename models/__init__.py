@@ -8,6 +8,7 @@ import el_harness._numba_cache  # noqa: F401  (before numba: source-keyed kernel
 import importlib
 from types import ModuleType
 
+from el_harness import _tags
 from el_harness.errors import InputError
 
 NAMES = ("two_link_arm", "mass_on_car")
@@ -22,3 +23,22 @@ def get(name: str) -> ModuleType:
         hint = f"; did you mean {near[0]!r}?" if near else ""
         raise InputError(f"unknown model {name!r} (known: {', '.join(NAMES)}){hint}")
     return importlib.import_module(f"el_harness.models.{name}")
+
+
+_BY_TAG: dict[type, ModuleType] = {}
+_TAG: dict[int, tuple] = {}
+
+
+def tag(module) -> tuple:
+    """The plant's tag, what the compiled loops dispatch on (``el_harness._tags``)."""
+    key = id(module)
+    if key not in _TAG:
+        cls = _tags.tag_class("plant", module.NAME, _tags.sources_sha256(module))
+        _BY_TAG[cls] = module
+        _TAG[key] = cls(0)
+    return _TAG[key]
+
+
+def by_tag(cls: type):
+    """The plant whose tag class is ``cls`` (the compiled dispatch's lookup), or None."""
+    return _BY_TAG.get(cls)

@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from el_harness import controllers
 from el_harness.controllers import kernels, nfctsm
+from el_harness.controllers.contract import LawOut, Measured, Nominal, Reference
 from el_harness.sim import closedloop as cl
 from el_harness.errors import InvalidParameter
 from el_harness.models import two_link_arm as arm
@@ -21,8 +23,11 @@ def _eval(par, t, x, u_ext, dist):
     ref = np.array([[1.0, 1.0, 0.0, 0.0], [1.0, 2.0, 0.0, 0.0]])
     cl.reference_eval(ref, t, yd, yd1, yd2)
     u, zdot, sg = np.empty(2), np.empty(3), np.empty(3 * NY + 1)
-    tt = kernels.law_time(nfctsm.LAW_ID, par, NY, t)
-    margin = kernels.law_given_time(nfctsm.LAW_ID, par, tt, y, yd_, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    tag = controllers.tag(nfctsm)
+    tt = kernels.law_time(tag, par, NY, t)
+    nom = Nominal(np.full((2, 2), np.nan), *(np.full(2, np.nan) for _ in range(3)), np.eye(2), f, binv)
+    margin = kernels.law_given_time(tag, par, tt, Measured(q, v, y, yd_), Reference(yd, yd1, yd2), nom, z,
+                                    LawOut(u, zdot, sg))
     assert margin > 0
     M = binv  # fully actuated: B⁻¹ = M
     tau = np.linalg.solve(M, u_ext)
@@ -95,6 +100,8 @@ def test_boundary_margin():
     y = np.array([1.02, 0.0])  # |x1| > ρ(0) = 1.01
     z = np.zeros(3)
     u, zdot, sg = np.empty(2), np.empty(3), np.empty(7)
-    m = kernels.law_given_time(0, par, kernels.law_time(0, par, NY, 0.0), y, np.zeros(2), np.zeros(2), np.zeros(2),
-                               np.zeros(2), np.zeros(2), np.eye(2), z, u, zdot, sg)
+    tag = controllers.tag(nfctsm)
+    nom = Nominal(np.full((2, 2), np.nan), *(np.full(2, np.nan) for _ in range(3)), np.eye(2), np.zeros(2), np.eye(2))
+    m = kernels.law_given_time(tag, par, kernels.law_time(tag, par, NY, 0.0), Measured(y, np.zeros(2), y, np.zeros(2)),
+                               Reference(np.zeros(2), np.zeros(2), np.zeros(2)), nom, z, LawOut(u, zdot, sg))
     assert m <= 0

@@ -100,7 +100,8 @@ def test_a_project_with_its_own_models_and_controllers_packages(tmp_path):
 
 # docs/architecture.md, "Packages": each floor imports only from the floors below it.
 FLOORS = [{"cli", "__main__"}, {"reproduce", "sweep"}, {"replay"}, {"validate"}, {"sim"}, {"log"},
-          {"models", "controllers"}, {"errors", "signals", "safeout", "plots", "_numba_cache", "_exports", ""}]
+          {"models", "controllers"},
+          {"errors", "signals", "safeout", "plots", "_numba_cache", "_exports", "_tags", "plugins", ""}]
 
 
 def _unit(path):

@@ -44,6 +44,7 @@ from numba import njit, objmode
 from numba.core.errors import NumbaWarning
 
 from el_harness import models
+from el_harness.controllers.contract import Nominal
 from el_harness.controllers.kernels import law_time
 from el_harness.sim import closedloop as cl
 from el_harness.sim import capi
@@ -53,7 +54,7 @@ from el_harness.sim import runner
 from el_harness.errors import InputError
 from el_harness.sim.plant import load_plant, variant_root
 from el_harness.sim.scenario import Scenario
-from el_harness.sim.views import head, row
+from el_harness.sim.views import borrow, head, row
 
 ENGINE_ERROR = max(eb.STATUS_TEXT) + 1
 """Stop code of a simulation MuJoCo raised an error in (``mju_error``; the batch keeps its state)."""
@@ -122,7 +123,7 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
         the start (nsim,), engine time before the step (nsim,)).
       bound: the batch's live arrays (qpos, qvel, ctrl, qfrc_applied, time, warning
         (nsim, mjNWARN, 2), qacc, qfrc_actuator).
-      fixed: per-simulation inputs (model id, nominal params, true params, law id, law
+      fixed: per-simulation inputs (plant tag, nominal params, true params, law tag, law
         params, reference, sensor-noise tones and counts, u_max, bias, steps and counts,
         tones and counts, u_guard, t_final, rho_T, true_out: metrics and logs use the true
         plant's output, as ``run_block``'s flag; reference group: the first simulation
@@ -139,8 +140,8 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
     """
     running, status, done, warn0, t_before = run
     qpos, qvel, ctrl, applied, d_time, warning = bound[0], bound[1], bound[2], bound[3], bound[4], bound[5]
-    (model_id, mpar, tpar, law_id, lpar, ref, noise, n_noise, u_max, bias, fsteps, n_fsteps, tones, n_tones,
-     u_guard, t_final, rho_T, true_out, ref_group, time_group) = fixed
+    (plant, mpar, tpar, law, lpar, ref, noise, n_noise, u_max, bias, fsteps, n_fsteps, tones, n_tones,
+     u_guard, t_final, rho_T, true_out, ref_group, time_group, act) = fixed
     z, u, u_prev, per, glob = state
     meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
     nv = qpos.shape[1]
@@ -153,6 +154,9 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
     time_src = -1  # the simulation whose law terms of t alone ``tt`` holds
     tt = (0.0, 0.0, 0.0)
     ny = y.shape[1]
+    # The nominal model's terms, shared by the simulations visited one after the other: NaN
+    # unless the law asks for them (controllers/contract.py, USES_DYNAMICS).
+    nM, nc, ng, npas = np.full((nv, nv), np.nan), np.full(nv, np.nan), np.full(nv, np.nan), np.full(nv, np.nan)
     for k in range(n_ids):
         s = ids[k]
         if running[s] == 0:
@@ -188,12 +192,13 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
                     ref_src = s
                 # Likewise the law's terms of t alone (ρ(t), ψ(t)): the same function of the same bits.
                 if time_src < 0 or time_group[s] != time_group[time_src]:
-                    tt = law_time(law_id, row(lpar, s), ny, t)
+                    tt = law_time(law, row(lpar, s), ny, t)
                     time_src = s
-                m = cl.controller_given_time(model_id, row(mpar, s), law_id, row(lpar, s), tt,
+                nom = Nominal(borrow(nM), borrow(nc), borrow(ng), borrow(npas), borrow(act), row(f, s), row(binv, s))
+                m = cl.controller_given_time(plant, row(mpar, s), law, row(lpar, s), tt,
                                              head(noise, s, n_noise[s]), row(u_max, s), t, row(qpos, s), row(qvel, s),
-                                             row(z, s), row(meas, s), y_s, ydot_s, yd_s, yd1_s, yd2_s, row(f, s),
-                                             row(binv, s), u_s, zdot_s, row(sg, s))
+                                             row(z, s), row(meas, s), y_s, ydot_s, yd_s, yd1_s, yd2_s, nom,
+                                             u_s, zdot_s, row(sg, s))
                 margin[s] = m
                 band = sg[s, nsig - 1]
                 if m <= 0.0:
@@ -206,7 +211,7 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
                     running[s] = 0
                     continue
                 yt_s, ydt_s, e_s = row(yt, s), row(ydt, s), row(e, s)
-                eb.true_error(model_id, row(tpar, s), true_out[s], row(qpos, s), row(qvel, s), y_s, ydot_s, yd_s,
+                eb.true_error(plant, row(tpar, s), true_out[s], row(qpos, s), row(qvel, s), y_s, ydot_s, yd_s,
                               yt_s, ydt_s, row(ft, s), row(binvt, s), e_s)
                 cl.metrics_update(row(per, s), row(glob, s), t, K * h, e_s, band, rho_T[s], u_s, row(u_prev, s),
                                   t_final[s])
@@ -231,7 +236,7 @@ def log_rows(step, h, K, run, bound, fixed, state, work, rows, logbuf, cols):
     """
     running = run[0]
     qpos, qvel, qacc, actuator = bound[0], bound[1], bound[6], bound[7]
-    model_id, tpar = fixed[0], fixed[2]
+    plant, tpar = fixed[0], fixed[2]
     z = state[0]
     u = state[1]
     meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
@@ -247,7 +252,7 @@ def log_rows(step, h, K, run, bound, fixed, state, work, rows, logbuf, cols):
         if running[s] == 0:
             continue
         if rows[s] < logbuf.shape[1]:
-            eb.log_row(logbuf[s, rows[s]], cols, model_id, row(tpar, s), t, row(qpos, s), row(qvel, s), row(qacc, s),
+            eb.log_row(logbuf[s, rows[s]], cols, plant, row(tpar, s), t, row(qpos, s), row(qvel, s), row(qacc, s),
                        row(actuator, s), row(dist, s), row(yd, s), row(yd1, s), row(yd2, s), row(yt, s), row(ydt, s),
                        row(e, s), row(u, s), row(z, s), row(sg, s), margin[s], M, c, g, p)
             rows[s] += 1
@@ -404,14 +409,14 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     fixed_ref = np.stack([sc.reference for sc in scenarios])
     lpars = np.stack([sc.law_params.as_array(ny) for sc in scenarios])
     lo, hi = sc0.law.time_params(ny)
-    fixed = (cl.MODEL_IDS[sc0.model], np.tile(nominal.params.as_array(), (nsim, 1)), tpars, sc0.law.LAW_ID,
+    fixed = (sc0.plant_tag, np.tile(nominal.params.as_array(), (nsim, 1)), tpars, sc0.law_tag,
              lpars, fixed_ref,
              noise, n_noise, np.stack([sc.u_max for sc in scenarios]),
              np.stack([sc.forces.bias for sc in scenarios]), fsteps, n_fsteps, tones, n_tones,
              np.array([sc.u_guard for sc in scenarios], dtype=float),
              np.array([0.9 * sc.duration for sc in scenarios]),
              np.array([float(sc.law_params.rho_T) for sc in scenarios]), true_out, _groups(fixed_ref),
-             _groups(lpars[:, lo:hi]))
+             _groups(lpars[:, lo:hi]), runner.actuation(nominal))
     nz = sc0.law.state_size(ny)
     metrics = [cl.new_metrics(ny) for _ in scenarios]
     state = (np.stack([sc.law.initial_state(ny).astype(float) for sc in scenarios]), np.zeros((nsim, nu)),

@@ -4,7 +4,7 @@ The engine loop (``harness/sim/engine_backend.py``) and the ODE right-hand sides
 (``harness/sim/ode_backend.py``) call the same functions, so the three backends differ only in
 how the plant is advanced:
 
-- ``plant_output``: the controller's nominal output map (y, ẏ, f, B⁻¹) by model id;
+- ``plant_output``, ``plant_dynamics``: a plant's kernels, dispatched on its tag (``models.tag``);
 - ``reference_eval``: y_d and its two derivatives (sinusoid per output);
 - ``forces_eval``: generalized-force disturbance D(t) (bias + steps + tones);
 - ``controller_eval``: reference and the law's terms of t alone (``kernels.law_time``), then
@@ -23,13 +23,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import overload
 
-from el_harness.controllers.kernels import law_given_time, law_time
-from el_harness.models import mass_on_car, two_link_arm
+from el_harness import _tags, models
+from el_harness.controllers.contract import LawOut, Measured, Nominal, Reference
+from el_harness.controllers.kernels import law_given_time, law_time, uses_dynamics
+from el_harness.sim.views import borrow
 
-MODEL_IDS = {"two_link_arm": 0, "mass_on_car": 1}
-NY = {"two_link_arm": 2, "mass_on_car": 1}
 
 # Metric accumulator layout: per-output rows and global scalars (see metrics_update).
 M_MAX_E, M_FINAL_E, M_VIOL_N, M_MIN_MARGIN, M_LAST_OUT, M_ENTERED, M_OVERSHOOT, M_VIOL_T = range(8)
@@ -38,24 +39,44 @@ G_PEAK_U, G_ENERGY, G_TV, G_FIRST_VIOL, G_HAVE_PREV, G_N = range(6)
 N_GLOBAL = 6
 
 
+def _plant(tag):
+    plant = models.by_tag(tag.instance_class) if isinstance(tag, types.BaseNamedTuple) else None
+    if plant is None:
+        raise TypeError(f"not the tag of a registered plant: {tag}")
+    return plant
+
+
 @njit(cache=True, inline="always", error_model="numpy")
-def plant_output(model_id, par, q, qvel, y, ydot, f, binv):
-    if model_id == 0:
-        two_link_arm.output_kernel(par, q, qvel, y, ydot, f, binv)
-    elif model_id == 1:
-        mass_on_car.output_kernel(par, q, qvel, y, ydot, f, binv)
-    else:  # never another plant's physics (MODEL_IDS; tests/test_dispatch.py)
-        raise ValueError("plant_output: no compiled plant has this model id")
+def plant_output(plant, par, q, qvel, y, ydot, f, binv):
+    """The plant's ``output_kernel``: y, ẏ and the output dynamics' f, B⁻¹ at (q, q̇)."""
+    _output(plant, par, q, qvel, y, ydot, f, binv)
 
 
 @njit(cache=True, error_model="numpy")
-def plant_dynamics(model_id, par, q, qvel, M, c, g, p):
-    if model_id == 0:
-        two_link_arm.dynamics_kernel(par, q, qvel, M, c, g, p)
-    elif model_id == 1:
-        mass_on_car.dynamics_kernel(par, q, qvel, M, c, g, p)
-    else:
-        raise ValueError("plant_dynamics: no compiled plant has this model id")
+def plant_dynamics(plant, par, q, qvel, M, c, g, p):
+    """The plant's ``dynamics_kernel``: M(q), C(q, q̇) q̇, G(q) and the passive forces at (q, q̇)."""
+    _dynamics(plant, par, q, qvel, M, c, g, p)
+
+
+# ``plant`` is the plant's tag (``models.tag``): the stubs below are resolved when numba
+# compiles a loop for the tag's type, never another plant's physics (tests/test_dispatch.py).
+def _output(plant, par, q, qvel, y, ydot, f, binv):
+    raise NotImplementedError
+
+
+def _dynamics(plant, par, q, qvel, M, c, g, p):
+    raise NotImplementedError
+
+
+@overload(_output, inline="never")
+def _plant_output(plant, par, q, qvel, y, ydot, f, binv):
+    return _tags.forwarder(_plant(plant).output_kernel, "plant, par, q, qvel, y, ydot, f, binv",
+                           "par, q, qvel, y, ydot, f, binv")
+
+
+@overload(_dynamics, inline="never")
+def _plant_dynamics(plant, par, q, qvel, M, c, g, p):
+    return _tags.forwarder(_plant(plant).dynamics_kernel, "plant, par, q, qvel, M, c, g, p", "par, q, qvel, M, c, g, p")
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -87,21 +108,22 @@ def forces_eval(bias, steps, tones, t, out):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel, z,
-                    meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg):
+def controller_eval(plant, mpar, law, lpar, ref, noise, u_max, t, q, qvel, z,
+                    meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg):
     """One controller evaluation at time t from the true state (q, q̇).
 
     Writes the measured state ``meas`` (2 nv: q then q̇, with sensor noise), the output and
-    reference, u (clipped to ±u_max), ż and the law's signals; returns the law's margin.
+    reference, the nominal model terms ``nom`` (a ``controllers.contract.Nominal`` of scratch
+    arrays), u (clipped to ±u_max), ż and the law's signals; returns the law's margin.
     """
     reference_eval(ref, t, yd, yd1, yd2)
-    return controller_given_time(model_id, mpar, law_id, lpar, law_time(law_id, lpar, yd.shape[0], t), noise, u_max,
-                                 t, q, qvel, z, meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg)
+    return controller_given_time(plant, mpar, law, lpar, law_time(law, lpar, yd.shape[0], t), noise, u_max,
+                                 t, q, qvel, z, meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def controller_given_time(model_id, mpar, law_id, lpar, tt, noise, u_max, t, q, qvel, z,
-                          meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg):
+def controller_given_time(plant, mpar, law, lpar, tt, noise, u_max, t, q, qvel, z,
+                          meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg):
     """``controller_eval`` with (yd, yd1, yd2) holding the reference at t and ``tt`` the law's
     terms of t alone (``kernels.law_time``): the batch pass evaluates both once per batch step
     for the simulations that share their parameters."""
@@ -109,18 +131,38 @@ def controller_given_time(model_id, mpar, law_id, lpar, tt, noise, u_max, t, q, 
     for j in range(nv):
         meas[j] = q[j]
         meas[nv + j] = qvel[j]
-    if noise.shape[0] == 0:
-        plant_output(model_id, mpar, q, qvel, y, ydot, f, binv)
-    else:
+    if noise.shape[0] != 0:
         tones_eval(noise, t, meas)
-        plant_output(model_id, mpar, meas[:nv], meas[nv:], y, ydot, f, binv)
-    margin = law_given_time(law_id, lpar, tt, y, ydot, yd, yd1, yd2, f, binv, z, u, zdot, sg)
+    mq, mv = meas[:nv], meas[nv:]
+    if noise.shape[0] == 0:
+        plant_output(plant, mpar, q, qvel, y, ydot, nom.f, nom.binv)
+    else:
+        plant_output(plant, mpar, mq, mv, y, ydot, nom.f, nom.binv)
+    if uses_dynamics(law):
+        plant_dynamics(plant, mpar, mq, mv, nom.M, nom.c, nom.g, nom.p)
+    margin = law_given_time(law, lpar, tt, Measured(mq, mv, y, ydot), Reference(yd, yd1, yd2), nom, z,
+                            LawOut(u, zdot, sg))
     for a in range(u.shape[0]):
         if u[a] > u_max[a]:
             u[a] = u_max[a]
         elif u[a] < -u_max[a]:
             u[a] = -u_max[a]
     return margin
+
+
+@njit(cache=True, inline="always")
+def borrow_nominal(nom):
+    """``nom`` with every array a borrowed view (``el_harness.sim.views``)."""
+    return Nominal(borrow(nom.M), borrow(nom.c), borrow(nom.g), borrow(nom.p), borrow(nom.B), borrow(nom.f),
+                   borrow(nom.binv))
+
+
+def nominal_scratch(nv: int, nu: int, ny: int, act: np.ndarray) -> Nominal:
+    """A ``Nominal`` bundle of scratch arrays for one simulation: M, c, g, p NaN until a law
+    that uses them has them evaluated; B the plant's actuation map (copied)."""
+    nan = np.full
+    return Nominal(nan((nv, nv), np.nan), nan(nv, np.nan), nan(nv, np.nan), nan(nv, np.nan),
+                   np.ascontiguousarray(act, dtype=float).copy(), np.empty(ny), np.empty((nu, ny)))
 
 
 @njit(cache=True, inline="always", error_model="numpy")

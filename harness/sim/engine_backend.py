@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from el_harness.controllers.contract import Nominal
 from el_harness.sim import capi
 from el_harness.sim import closedloop as cl
 from el_harness.sim.views import borrow
@@ -59,11 +60,11 @@ def step_status(warn, warn0, t_now, t_before, q, qvel):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def true_error(model_id, tpar, true_out, q, qvel, y, ydot, yd, yt, ydt, ft, binvt, e):
+def true_error(plant, tpar, true_out, q, qvel, y, ydot, yd, yt, ydt, ft, binvt, e):
     """The true plant's output (yt, ẏt) and error e = yt − y_d, which metrics and logs use; the
     measured output (y, ẏ) when it cannot differ (``true_out`` false)."""
     if true_out:
-        cl.plant_output(model_id, tpar, q, qvel, yt, ydt, ft, binvt)
+        cl.plant_output(plant, tpar, q, qvel, yt, ydt, ft, binvt)
     else:
         for i in range(y.shape[0]):
             yt[i] = y[i]
@@ -73,14 +74,14 @@ def true_error(model_id, tpar, true_out, q, qvel, y, ydot, yd, yt, ydt, ft, binv
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def log_row(rec, cols, model_id, tpar, t, q, qvel, qacc, actuator, dist, yd, yd1, yd2, yt, ydt, e, u, z, sg,
+def log_row(rec, cols, plant, tpar, t, q, qvel, qacc, actuator, dist, yd, yd1, yd2, yt, ydt, e, u, z, sg,
             margin, M, c, g, p):
     """One log row (``runner.engine_columns`` layout) at an engine state after ``mj_forward``,
     with the true analytic model's residual M q̈ + C q̇ + G − passive − actuator − D at the
     engine's q̈ (M, c, g, p: scratch)."""
     nv = q.shape[0]
     band = sg[sg.shape[0] - 1]
-    cl.plant_dynamics(model_id, tpar, q, qvel, M, c, g, p)
+    cl.plant_dynamics(plant, tpar, q, qvel, M, c, g, p)
     rec[0] = t
     for j in range(nv):
         rec[cols[0] + j] = q[j]
@@ -111,7 +112,7 @@ def log_row(rec, cols, model_id, tpar, t, q, qvel, qacc, actuator, dist, yd, yd1
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
-              model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
+              plant, mpar, tpar, law, lpar, act, ref, noise, u_max, bias, steps, tones, u_guard,
               h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
               out):
     """Advances up to n_steps physics steps. out[0] status, out[1] steps done, out[2] rows.
@@ -133,8 +134,8 @@ def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_app
     yd = np.empty(ny)
     yd1 = np.empty(ny)
     yd2 = np.empty(ny)
-    f = np.empty(ny)
-    binv = np.empty((u.shape[0], ny))
+    nom = Nominal(np.full((nv, nv), np.nan), np.full(nv, np.nan), np.full(nv, np.nan), np.full(nv, np.nan),
+                  act.copy(), np.empty(ny), np.empty((u.shape[0], ny)))
     zdot = np.empty(nz)
     sg = np.empty(nsig)
     dist = np.empty(nv)
@@ -148,18 +149,18 @@ def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_app
     ft = np.empty(ny)
     binvt = np.empty((u.shape[0], ny))
     return _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
-                  model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
+                  plant, mpar, tpar, law, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
                   h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
                   out,
-                  meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, dist, M, c, g, p, e, yt, ydt, ft, binvt)
+                  meas, y, ydot, yd, yd1, yd2, nom, zdot, sg, dist, M, c, g, p, e, yt, ydt, ft, binvt)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
-           model_id, mpar, tpar, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
+           plant, mpar, tpar, law, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
            h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
            out,
-           meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, dist, M, c, g, p, e, yt, ydt, ft, binvt):
+           meas, y, ydot, yd, yd1, yd2, nom, zdot, sg, dist, M, c, g, p, e, yt, ydt, ft, binvt):
     """run_block's loop, on borrowed views of its arrays (``el_harness.sim.views``: the run_block frame
     owns them for the whole call), so the inlined kernels take no atomic references per step."""
     d_qpos, d_qvel, d_qacc, d_ctrl = borrow(d_qpos), borrow(d_qvel), borrow(d_qacc), borrow(d_ctrl)
@@ -168,7 +169,7 @@ def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applie
     u_max, bias, steps, tones, z = borrow(u_max), borrow(bias), borrow(steps), borrow(tones), borrow(z)
     u, u_prev, per, glob, logbuf = borrow(u), borrow(u_prev), borrow(per), borrow(glob), borrow(logbuf)
     cols, out, meas, y, ydot = borrow(cols), borrow(out), borrow(meas), borrow(y), borrow(ydot)
-    yd, yd1, yd2, f, binv = borrow(yd), borrow(yd1), borrow(yd2), borrow(f), borrow(binv)
+    yd, yd1, yd2, nom = borrow(yd), borrow(yd1), borrow(yd2), cl.borrow_nominal(nom)
     zdot, sg, dist, M, c = borrow(zdot), borrow(sg), borrow(dist), borrow(M), borrow(c)
     g, p, e, yt, ydt = borrow(g), borrow(p), borrow(e), borrow(yt), borrow(ydt)
     ft, binvt = borrow(ft), borrow(binvt)
@@ -189,8 +190,8 @@ def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applie
             d_applied[j] = dist[j]
         if step % K == 0:
             tick = step // K
-            margin = cl.controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, d_qpos, d_qvel, z,
-                                        meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg)
+            margin = cl.controller_eval(plant, mpar, law, lpar, ref, noise, u_max, t, d_qpos, d_qvel, z,
+                                        meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg)
             band = sg[nsig - 1]
             if margin <= 0.0:
                 status = BOUNDARY
@@ -198,13 +199,13 @@ def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applie
             status = input_status(u, zdot, u_guard)
             if status != OK:
                 break
-            true_error(model_id, tpar, true_out, d_qpos, d_qvel, y, ydot, yd, yt, ydt, ft, binvt, e)
+            true_error(plant, tpar, true_out, d_qpos, d_qvel, y, ydot, yd, yt, ydt, ft, binvt, e)
             cl.metrics_update(per, glob, t, K * h, e, band, rho_T, u, u_prev, t_final)
             for a in range(u.shape[0]):
                 d_ctrl[a] = u[a]
             if tick % log_every == 0 and rows < logbuf.shape[0]:
                 capi.call2(mj_forward, mp, dp)
-                log_row(logbuf[rows], cols, model_id, tpar, t, d_qpos, d_qvel, d_qacc, d_actuator, dist, yd, yd1,
+                log_row(logbuf[rows], cols, plant, tpar, t, d_qpos, d_qvel, d_qacc, d_actuator, dist, yd, yd1,
                         yd2, yt, ydt, e, u, z, sg, margin, M, c, g, p)
                 rows += 1
             for j in range(nz):

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from el_harness.controllers.contract import Nominal
 from el_harness.sim import capi
 from el_harness.sim import closedloop as cl
 
@@ -25,7 +26,7 @@ ANALYTIC, ENGINE = 0, 1
 
 @njit(cache=True, error_model="numpy")
 def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied,
-        model_id, mpar, tpar, act, law_id, lpar, ref, noise, u_max, bias, steps, tones, u_guard, u, sg):
+        plant, mpar, tpar, act, law, lpar, ref, noise, u_max, bias, steps, tones, u_guard, u, sg):
     """dX for X = [q, q̇, z]; returns the law's margin. u and sg receive the input and signals.
 
     An input beyond the divergence guard (or non-finite) gives dX = NaN without calling the
@@ -43,11 +44,11 @@ def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_ap
     yd = np.empty(ny)
     yd1 = np.empty(ny)
     yd2 = np.empty(ny)
-    f = np.empty(ny)
-    binv = np.empty((u.shape[0], ny))
+    nom = Nominal(np.full((nv, nv), np.nan), np.full(nv, np.nan), np.full(nv, np.nan), np.full(nv, np.nan),
+                  act, np.empty(ny), np.empty((u.shape[0], ny)))
     zdot = np.empty(z.shape[0])
-    margin = cl.controller_eval(model_id, mpar, law_id, lpar, ref, noise, u_max, t, q, qvel, z,
-                                meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg)
+    margin = cl.controller_eval(plant, mpar, law, lpar, ref, noise, u_max, t, q, qvel, z,
+                                meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg)
     if margin <= 0.0:
         for j in range(dX.shape[0]):
             dX[j] = 0.0
@@ -76,7 +77,7 @@ def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_ap
         c = np.empty(nv)
         g = np.empty(nv)
         p = np.empty(nv)
-        cl.plant_dynamics(model_id, tpar, q, qvel, M, c, g, p)
+        cl.plant_dynamics(plant, tpar, q, qvel, M, c, g, p)
         rhs_f = np.empty(nv)
         for j in range(nv):
             acc = dist[j] - c[j] - g[j] + p[j]

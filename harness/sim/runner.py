@@ -131,7 +131,8 @@ def _rho_T(sc: Scenario) -> float:
     return float(sc.law_params.rho_T)
 
 
-def _actuation(plant: Plant) -> np.ndarray:
+def actuation(plant: Plant) -> np.ndarray:
+    """The (nv, nu) actuation map: the generalized force of each actuator per unit input."""
     act = np.zeros((plant.nv, plant.model.nu))
     for a in range(plant.model.nu):
         act[plant.model.jnt_dofadr[plant.model.actuator_trnid[a, 0]], a] = 1.0
@@ -240,16 +241,17 @@ def check_start(sc: Scenario, plant: Plant) -> None:
 
     ny = sc.ny
     nsig = sum(sc.law.signals(ny).values())
-    y, ydot, f, binv = np.empty(ny), np.empty(ny), np.empty(ny), np.empty((plant.model.nu, ny))
+    y, ydot = np.empty(ny), np.empty(ny)
+    nom = cl.nominal_scratch(plant.nv, plant.model.nu, ny, actuation(plant))
     meas = np.empty(2 * plant.nv)
     yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny)
     u = np.empty(plant.model.nu)
     z = sc.law.initial_state(ny)
     zdot = np.empty_like(z)
     sg = np.empty(nsig)
-    margin = cl.controller_eval(cl.MODEL_IDS[sc.model], plant.params.as_array(), sc.law.LAW_ID,
+    margin = cl.controller_eval(sc.plant_tag, plant.params.as_array(), sc.law_tag,
                                 sc.law_params.as_array(ny), sc.reference, sc.noise, sc.u_max, 0.0,
-                                sc.qpos0, sc.qvel0, z, meas, y, ydot, yd, yd1, yd2, f, binv, u, zdot, sg)
+                                sc.qpos0, sc.qvel0, z, meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg)
     band = sg[-1]
     e = np.abs(y - yd)
     if sc.law.NAME == "nfctsm" and np.any(e >= band):
@@ -315,8 +317,8 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     out = np.zeros(3, dtype=np.int64)
     args_fixed = (capi.MJ_STEP, capi.MJ_FORWARD, capi.address(model), capi.address(data), data.qpos, data.qvel,
                   data.qacc, data.ctrl, data.qfrc_applied, data.qfrc_actuator, d_time, data.warning.number,
-                  cl.MODEL_IDS[sc.model], nominal.params.as_array(), true.params.as_array(), sc.law.LAW_ID,
-                  sc.law_params.as_array(ny), sc.reference, sc.noise, sc.u_max, sc.forces.bias,
+                  sc.plant_tag, nominal.params.as_array(), true.params.as_array(), sc.law_tag,
+                  sc.law_params.as_array(ny), actuation(nominal), sc.reference, sc.noise, sc.u_max, sc.forces.bias,
                   sc.forces.steps, sc.forces.tones, sc.u_guard, h, K)
     blocks, step, status, message = [], 0, "completed", ""
     # The final-error window is the last tenth of the scenario's duration, as on the ODE
@@ -373,10 +375,10 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
     nsig = layout.nsig
     u = np.empty(nu)
     sg = np.empty(nsig)
-    act = _actuation(true)
+    act = actuation(true)
     fixed = (capi.MJ_FORWARD, capi.address(model), capi.address(data), data.qpos, data.qvel, data.qacc,
-             data.ctrl, data.qfrc_applied, cl.MODEL_IDS[sc.model], nominal.params.as_array(),
-             true.params.as_array(), act, sc.law.LAW_ID, sc.law_params.as_array(ny), sc.reference, sc.noise,
+             data.ctrl, data.qfrc_applied, sc.plant_tag, nominal.params.as_array(),
+             true.params.as_array(), act, sc.law_tag, sc.law_params.as_array(ny), sc.reference, sc.noise,
              sc.u_max, sc.forces.bias, sc.forces.steps, sc.forces.tones, sc.u_guard)
     from el_harness.sim import engine
 
@@ -498,7 +500,7 @@ def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev,
         margin = ob.rhs(kind, tk, x, dX, *fixed, u, sg)
         cl.reference_eval(sc.reference, tk, yd, yd1, yd2)
         # The true output of the simulated plant (the law saw the measured one).
-        cl.plant_output(cl.MODEL_IDS[sc.model], fixed[10], x[:nv], x[nv:2 * nv], y, ydot, f, binv)
+        cl.plant_output(sc.plant_tag, fixed[10], x[:nv], x[nv:2 * nv], y, ydot, f, binv)
         band = sg[-1]
         e = y - yd
         if margin > 0:

@@ -171,6 +171,16 @@ class Scenario:
         return self.reference.shape[0]
 
     @property
+    def law_tag(self) -> tuple:
+        """What the compiled loops dispatch the law on (``controllers.tag``)."""
+        return controllers.tag(self.law)
+
+    @property
+    def plant_tag(self) -> tuple:
+        """What the compiled loops dispatch the plant on (``models.tag``)."""
+        return models.tag(models.get(self.model))
+
+    @property
     def steps_per_control(self) -> int:
         return int(round(self.control_period / self.timestep))
 

@@ -1,0 +1,125 @@
+"""The contract of a control law: what a law provides, and the bundles its kernel receives.
+
+A law is a module (or any object with these attributes) registered by name (built-ins in
+``el_harness.controllers.LAWS``; a plug-in through an entry point or a ``module:attribute``
+reference, see docs/extending.md). Required:
+
+- ``NAME`` (str): the name scenarios use (``[controller] law = NAME``).
+- ``Params``: a frozen dataclass of the law's parameters, validated at construction
+  (``InvalidParameter`` naming the field); every law carries the audit band ρ(t)
+  (``controllers.band.BandParams``: ``rho0``, ``rho_T``, ``kappa``, ``Tf``) and
+  ``Params.as_array(ny)`` packs the parameters into one float array for the kernel.
+- ``state_size(ny) -> int``, ``initial_state(ny) -> ndarray``, ``state_names(ny) ->
+  {name: width}``: the law's own state z (``controllers.base.no_state_*`` for none).
+- ``signals(ny) -> {name: width}``: the internal signals the kernel writes into ``out.sg``,
+  in order; the last is ``band`` (width 1), the band the law is audited against at t.
+- ``time_params(ny) -> (start, stop)``: the slice of ``as_array`` that ``time_terms`` reads.
+- ``time_terms(par, ny, t) -> (a, b, c)``: numba-compiled; what the kernel needs of t alone
+  (ρ(t), ψ(t), ...), evaluated once per time for runs that share those parameters.
+- ``kernel(par, tt, x, ref, nom, z, out) -> margin``: numba-compiled, one evaluation:
+  writes ``out.u``, ``out.zdot`` and ``out.sg``; returns the distance to the law's own
+  singular boundary (> 0 inside; <= 0 stops the run with status ``boundary``; a law that is
+  never singular returns 1.0).
+
+Optional (default):
+
+- ``USES_DYNAMICS`` (False): True when the kernel reads ``nom.M``, ``nom.c``, ``nom.g`` or
+  ``nom.p``; only then does the loop evaluate the nominal model's dynamics at the measured
+  state (otherwise those arrays hold NaN, so a law that reads them without asking fails loudly).
+
+The kernel's arguments, each a named tuple of float arrays (``ny`` outputs, ``nv`` degrees of
+freedom, ``nu`` inputs):
+
+- ``x`` (:class:`Measured`): the measured state (with sensor noise) and the output through the
+  controller's nominal output map;
+- ``ref`` (:class:`Reference`): y_d and its two derivatives at t;
+- ``nom`` (:class:`Nominal`): the controller's nominal model at the measured state;
+- ``out`` (:class:`LawOut`): what the kernel writes.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple, Protocol, runtime_checkable
+
+import numpy as np
+
+
+class Measured(NamedTuple):
+    q: np.ndarray
+    """(nv,) measured generalized positions."""
+    qvel: np.ndarray
+    """(nv,) measured generalized velocities."""
+    y: np.ndarray
+    """(ny,) output y = h(q) of the nominal output map."""
+    ydot: np.ndarray
+    """(ny,) its derivative ẏ."""
+
+
+class Reference(NamedTuple):
+    yd: np.ndarray
+    """(ny,) y_d(t)."""
+    yd1: np.ndarray
+    """(ny,) ẏ_d(t)."""
+    yd2: np.ndarray
+    """(ny,) ÿ_d(t)."""
+
+
+class Nominal(NamedTuple):
+    M: np.ndarray
+    """(nv, nv) mass matrix M(q) (``USES_DYNAMICS`` only)."""
+    c: np.ndarray
+    """(nv,) Coriolis and centrifugal forces C(q, q̇) q̇ (``USES_DYNAMICS`` only)."""
+    g: np.ndarray
+    """(nv,) gravity forces G(q) (``USES_DYNAMICS`` only)."""
+    p: np.ndarray
+    """(nv,) passive forces (springs, dampers) (``USES_DYNAMICS`` only): M q̈ + c + g = p + B u + D."""
+    B: np.ndarray
+    """(nv, nu) actuation map: generalized force of each input."""
+    f: np.ndarray
+    """(ny,) drift of the output dynamics ÿ = f + B_y u."""
+    binv: np.ndarray
+    """(nu, ny) B_y⁻¹, the inverse of the output's input gain."""
+
+
+class LawOut(NamedTuple):
+    u: np.ndarray
+    """(nu,) the input (clipped to the scenario's u_max afterwards)."""
+    zdot: np.ndarray
+    """(nz,) the derivative of the law's state."""
+    sg: np.ndarray
+    """The signals, ``signals(ny)`` widths in order; the last is the band."""
+
+
+@runtime_checkable
+class Law(Protocol):
+    """The attributes a law provides (see the module docstring for each)."""
+
+    NAME: str
+    Params: type
+
+    def state_size(self, ny: int) -> int: ...
+    def initial_state(self, ny: int) -> np.ndarray: ...
+    def state_names(self, ny: int) -> dict[str, int]: ...
+    def signals(self, ny: int) -> dict[str, int]: ...
+    def time_params(self, ny: int) -> tuple[int, int]: ...
+    time_terms: Any
+    kernel: Any
+
+
+REQUIRED = ("NAME", "Params", "state_size", "initial_state", "state_names", "signals", "time_params",
+            "time_terms", "kernel")
+OPTIONAL = {"USES_DYNAMICS": False}
+
+
+def missing(law) -> list[str]:
+    """The required names ``law`` lacks, and the compiled ones that are not numba functions."""
+    gone = [n for n in REQUIRED if not hasattr(law, n)]
+    for n in ("time_terms", "kernel"):
+        if hasattr(law, n) and not hasattr(getattr(law, n), "py_func"):
+            gone.append(f"{n} (must be numba-compiled: @numba.njit)")
+    return gone
+
+
+def option(law, name: str):
+    """An optional attribute of ``law``, or its default."""
+    return getattr(law, name, OPTIONAL[name])
