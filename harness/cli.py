@@ -67,11 +67,15 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Compare each model's analytic M, C, G and passive forces with "
                                    "MuJoCo at random states, check the structural identities, and "
                                    "measure the engine's integration accuracy.")
-    v.add_argument("--model", default="all", help="two_link_arm, mass_on_car or all (default: all)")
+    v.add_argument("--model", default=None,
+                   help="two_link_arm, mass_on_car or all (default: all; with --mjcf: none, the MJCF "
+                        "against Pinocchio alone)")
     v.add_argument("--samples", type=_samples, default=1000, metavar="N",
                    help=f"random states per model, at most {MAX_SAMPLES} (default: 1000)")
     v.add_argument("--seed", type=_seed, default=0, metavar="S", help="random seed (default: 0)")
-    v.add_argument("--mjcf", metavar="PATH", help="validate this MJCF against the named analytic model")
+    v.add_argument("--mjcf", metavar="PATH",
+                   help="validate this MJCF: against Pinocchio (needs the 'validate' extra), and "
+                        "against the analytic model named by --model when given (three-way)")
     v.add_argument("--no-accuracy", action="store_true", help="skip the integrator accuracy study")
     v.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     v.set_defaults(func=cmd_validate)
@@ -393,13 +397,28 @@ def _format_run(r) -> str:
 def cmd_validate(args) -> int:
     from el_harness import models
     from el_harness.sim.plant import load_plant
-    from el_harness.validate import validate_plant
+    from el_harness.validate import refcheck, validate_mjcf, validate_plant
 
-    names = models.NAMES if args.model == "all" else (args.model,)
-    if args.model != "all":
-        models.get(args.model)  # unknown name -> InputError
-    if args.mjcf and args.model == "all":
-        raise InputError("--mjcf needs --model two_link_arm or --model mass_on_car")
+    if args.mjcf and args.model is None:
+        # No twin: MuJoCo against Pinocchio alone (exit 2 naming the extra when it is missing).
+        report = validate_mjcf(args.mjcf, args.samples, args.seed)
+        if args.json:
+            out = {"passed": report.passed, "samples": args.samples, "seed": args.seed,
+                   "versions": {**_versions(), "pinocchio": refcheck._pin_version()},
+                   "reference": report.to_json()}
+            print(json.dumps(out, indent=2, default=_json_default))
+        else:
+            print(refcheck.format_text(report))
+            print("ALL CHECKS PASSED" if report.passed else
+                  "SOME CHECKS FAILED: " + ", ".join(report.failed()))
+        return 0 if report.passed else 1
+    model = args.model or "all"
+    names = models.NAMES if model == "all" else (model,)
+    if model != "all":
+        models.get(model)  # unknown name -> InputError
+    if args.mjcf and model == "all":
+        raise InputError("--mjcf with --model all: name one twin (two_link_arm or mass_on_car), "
+                         "or leave --model out to validate against Pinocchio alone")
     reports = []
     for name in names:
         plant = load_plant(name, mjcf_path=args.mjcf)
@@ -412,6 +431,10 @@ def cmd_validate(args) -> int:
     else:
         for r in reports:
             print(_format_report(r))
+            if r.reference is not None:
+                print(refcheck.format_text(r.reference))
+            elif r.reference_note:
+                print(f"  note: {r.reference_note}")
         print("ALL CHECKS PASSED" if passed else "SOME CHECKS FAILED")
     return 0 if passed else 1
 
@@ -451,13 +474,19 @@ def _format_report(r) -> str:
     lines = [f"{r.plant.name}: {r.plant.source}"]
     params = ", ".join(f"{k}={v:.6g}" for k, v in vars(r.plant.params).items())
     lines.append(f"  analytic parameters read from the model: {params}")
+    scales = next((c.extra["probe_scales"] for c in r.checks if "probe_scales" in c.extra), None)
+    if scales is not None:  # how the sample ranges and probe forces were obtained
+        for key in ("length", "omega", "samples", "force"):
+            lines.append(f"  {key + ':':<9} {scales['derivation'][key]}")
     lines.append(f"  {'check':<17} {'max abs':>9} {'max rel':>9} {'tol':>8}  {'result':<6}  negative control")
     for c in r.checks:
         ctl = c.control
         verdict = "fails, as required" if ctl.failed else "PASSES: check cannot detect it"
         lines.append(f"  {c.name:<17} {_fmt(c.max_abs_error):>9} {_fmt(c.max_rel_error):>9} "
-                     f"{c.tolerance:>8.0e}  {'pass' if c.passed else 'FAIL':<6}  "
+                     f"{c.tolerance:>8.1e}  {'pass' if c.passed else 'FAIL':<6}  "
                      f"{ctl.description}: rel {_fmt(ctl.max_rel_error)} ({verdict})")
+        if getattr(c, "derivation", ""):
+            lines.append(f"  {'':<17} {c.derivation}")
     a = r.accuracy
     if a is not None:
         integs = list(a.errors)

@@ -220,6 +220,49 @@ def mass_scales(mass_scale, bodies: tuple[str, ...], name: str) -> np.ndarray:
     return scale
 
 
+def length_scale(value, name: str) -> float:
+    """``length_scale`` as one positive finite factor; ModelError otherwise."""
+    s = real_number(value, f"{name}: length_scale")
+    if not (np.isfinite(s) and s > 0):
+        raise ModelError(f"{name}: length_scale must be positive and finite, got {value!r}")
+    return s
+
+
+def scale_lengths(root, scale: float, name: str) -> None:
+    """Multiplies every length of a PyMJCF tree by ``scale``, in place (geometric similarity).
+
+    Positions of bodies, joints, inertial frames, geoms, sites, lights and cameras, geom and
+    site sizes and ``fromto``, and the bodies' rotational inertias (by ``scale``², at
+    unchanged mass). Masses, joint axes, gravity, stiffness and damping are left as they are
+    (``mass_scale`` and the models' own variants change those). Meshes are refused: their
+    vertices would need MuJoCo's mesh ``scale``, which this does not set.
+    """
+    if scale == 1.0:
+        return
+    s = float(scale)
+
+    def mul(el, attr, factor):
+        v = getattr(el, attr, None)
+        if v is not None:
+            setattr(el, attr, np.asarray(v, dtype=float) * factor)
+
+    for tag in ("body", "joint", "light", "camera"):
+        for el in root.find_all(tag):
+            mul(el, "pos", s)
+    for tag in ("geom", "site"):
+        for el in root.find_all(tag):
+            if tag == "geom" and getattr(el, "type", None) in ("mesh", "hfield", "sdf"):
+                raise ModelError(f"{name}: length_scale cannot scale geom {el.name!r} of type {el.type}")
+            for attr in ("pos", "size", "fromto"):
+                mul(el, attr, s)
+    for body in root.find_all("body"):
+        inertial = body.inertial
+        if inertial is not None:
+            mul(inertial, "pos", s)
+            mul(inertial, "diaginertia", s * s)
+            mul(inertial, "fullinertia", s * s)
+
+
 def scale_masses(root, bodies: tuple[str, ...], scale) -> None:
     """Multiplies the inertial masses of ``bodies`` in a PyMJCF tree by ``scale``, in place."""
     for body_name, s in zip(bodies, scale):

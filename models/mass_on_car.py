@@ -235,7 +235,7 @@ def params_from_model(model: mujoco.MjModel) -> Params:
                   d=float(model.dof_damping[dof["s"]]), alpha=alpha, g=0.0 - float(grav[2]))
 
 
-VARIANT_KEYS = ("mass_scale", "alpha", "k", "d")
+VARIANT_KEYS = ("mass_scale", "length_scale", "alpha", "k", "d")
 MASS_SCALE_BODIES = ("car", "mass")
 """Bodies whose masses ``mass_scale`` multiplies, in its order (a sweep writes them per simulation)."""
 
@@ -254,18 +254,22 @@ def scale_masses(root, scale) -> None:
     base.scale_masses(root, MASS_SCALE_BODIES, scale)
 
 
-def build(*, mass_scale: float | tuple[float, float] = 1.0, alpha: float | None = None,
-          k: float | None = None, d: float | None = None, root=None):
+def build(*, mass_scale: float | tuple[float, float] = 1.0, length_scale: float = 1.0,
+          alpha: float | None = None, k: float | None = None, d: float | None = None, root=None):
     """The car's PyMJCF tree with variant changes applied (the base model when no change).
 
     Args:
       mass_scale: factor on the masses, scalar or (car, mass).
+      length_scale: factor on every length (geometry, positions; ``models.base.scale_lengths``).
+        The slides' dynamics has no length in it, but the cross-check's sample ranges and
+        probe forces are derived from the model's size, so they follow.
       alpha: ramp inclination [rad] in (0, π/2]; rewrites the axis of joint s.
       k: spring stiffness [N/m]; d: damper coefficient [N s/m].
       root: start from this tree instead of ``mass_on_car.xml``.
     """
     root = base.load_root(XML_PATH) if root is None else root
     scale_masses(root, mass_scales(mass_scale))
+    base.scale_lengths(root, base.length_scale(length_scale, NAME), NAME)
     joint_s = root.find("joint", "s")
     if alpha is not None:
         alpha = base.real_number(alpha, f"{NAME}: alpha")

@@ -289,7 +289,7 @@ def params_from_model(model: mujoco.MjModel) -> Params:
                   b1=float(model.dof_damping[dof["q1"]]), b2=float(model.dof_damping[dof["q2"]]))
 
 
-VARIANT_KEYS = ("payload_mass", "mass_scale")
+VARIANT_KEYS = ("payload_mass", "mass_scale", "length_scale")
 MASS_SCALE_BODIES = ("link1", "link2")
 """Bodies whose masses ``mass_scale`` multiplies, in its order (a sweep writes them per simulation)."""
 
@@ -309,12 +309,15 @@ def scale_masses(root, scale) -> None:
 
 
 def build(*, payload_mass: float = 0.0, mass_scale: float | tuple[float, float] = 1.0,
-          root=None):
+          length_scale: float = 1.0, root=None):
     """The arm's PyMJCF tree with variant changes applied (the base model when no change).
 
     Args:
       payload_mass: a point payload [kg] at the tip of link 2 (a child body ``payload``).
       mass_scale: factor on the link masses, scalar or (link 1, link 2).
+      length_scale: factor on every length (link lengths, centres of mass, geometry) and,
+        squared, on the bodies' rotational inertias (``models.base.scale_lengths``); the
+        payload goes to the scaled tip.
       root: start from this tree instead of ``two_link_arm.xml`` (e.g. a user's MJCF).
 
     Returns:
@@ -322,10 +325,12 @@ def build(*, payload_mass: float = 0.0, mass_scale: float | tuple[float, float] 
     """
     root = base.load_root(XML_PATH) if root is None else root
     scale = mass_scales(mass_scale)
+    lscale = base.length_scale(length_scale, NAME)
     payload_mass = base.real_number(payload_mass, f"{NAME}: payload_mass")
     if not math.isfinite(payload_mass) or payload_mass < 0:
         raise ModelError(f"{NAME}: payload_mass must be >= 0 and finite, got {payload_mass!r}")
     scale_masses(root, scale)
+    base.scale_lengths(root, lscale, NAME)
     if payload_mass > 0:
         link2 = root.find("body", "link2")
         tip = root.find("site", "tip")

@@ -33,14 +33,15 @@ def test_done_when_thresholds(checked):
 
 
 def test_dropping_the_tip_inertia_is_detected():
-    """The tolerance sits below the 1e-9 kg m² point-mass inertia: leaving it out fails."""
+    """The tolerance sits below the 1e-9 kg m² point-mass inertia (2e-10 of max|M| on the
+    paper's arm): leaving it out fails."""
     plant = load_plant("two_link_arm")
     s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, 100, 1))
     no_inertia = plant.params.replace(I1=0.0, I2=0.0)
     bad = crosscheck.analytic_terms(plant, no_inertia, s)["mass_matrix"]
-    from el_harness.validate.checks import relative_errors
+    from el_harness.validate.checks import scaled_errors
 
-    _, rel = relative_errors(bad, s.M, crosscheck.FLOOR)
+    _, rel = scaled_errors(bad, s.M, float(np.abs(s.M).max()))
     assert rel > crosscheck.TOLERANCE
 
 
@@ -82,11 +83,25 @@ def test_engine_warning_becomes_an_error():
         engine.raise_on_warnings(data, before, "a test step")
 
 
-def test_relative_error_floor():
-    from el_harness.validate.checks import relative_errors
+def test_errors_are_relative_to_the_given_scale_without_a_floor():
+    from el_harness.validate.checks import scaled_errors
 
-    a, r = relative_errors(np.array([[1e-12]]), np.array([[0.0]]), 1.0)
-    assert a == 1e-12 and r == 1e-12
-    a, r = relative_errors(np.array([[110.0]]), np.array([[100.0]]), 1.0)
+    # A tiny model's error is compared with its own tiny scale, not with 1 SI unit.
+    a, r = scaled_errors(np.array([[2e-17]]), np.array([[1e-15]]), 1e-15)
+    assert a == pytest.approx(9.8e-16) and r == pytest.approx(0.98)
+    a, r = scaled_errors(np.array([[110.0]]), np.array([[100.0]]), 100.0)
     assert r == pytest.approx(0.1)
-    assert relative_errors(np.array([[np.nan]]), np.array([[1.0]]), 1.0) == (float("inf"), float("inf"))
+    assert scaled_errors(np.zeros((1, 2)), np.zeros((1, 2)), 0.0) == (0.0, 0.0)
+    assert scaled_errors(np.array([[np.nan]]), np.array([[1.0]]), 1.0) == (float("inf"), float("inf"))
+
+
+def test_controls_are_sized_from_the_detection_threshold(checked):
+    """Each control changes its quantity by CONTROL_MULTIPLE × (tolerance × scale), within
+    the secant's 5 %, and its measured error sits at about that multiple of the tolerance."""
+    from el_harness.validate.checks import CONTROL_MULTIPLE
+
+    _, _, results = checked
+    for r in results.values():
+        assert r.threshold == pytest.approx(r.tolerance * r.scale)
+        assert "× the detection threshold" in r.control.description, r.control.description
+        assert 0.9 * CONTROL_MULTIPLE <= r.control.max_rel_error / r.tolerance <= 1.1 * CONTROL_MULTIPLE, r

@@ -60,7 +60,16 @@ def test_batch_shapes():
     assert y.shape == (5, 3)
 
 
-@pytest.mark.parametrize("change", [{"alpha": 0.0}, {"alpha": 2.0}, {"k": -1.0}, {"mass_scale": -1.0}])
+def test_length_scale_variant_scales_the_geometry_not_the_dynamics():
+    model = base.compile_root(car.build(length_scale=5.0, mass_scale=100.0))
+    p = car.params_from_model(model)
+    assert (p.m1, p.m2, p.k, p.d) == (400.0, 100.0, 2.0, 1.0)
+    assert p.alpha == pytest.approx(math.pi / 4, abs=1e-15)
+    assert model.stat.extent == pytest.approx(5 * base.compile_path(car.XML_PATH).stat.extent, rel=1e-12)
+
+
+@pytest.mark.parametrize("change", [{"alpha": 0.0}, {"alpha": 2.0}, {"k": -1.0}, {"mass_scale": -1.0},
+                                    {"length_scale": -1.0}])
 def test_bad_variants_are_rejected(change):
     from el_harness.errors import ModelError
 

@@ -121,8 +121,18 @@ def test_offset_payload_changes_centre_of_mass():
     assert p.I2 == pytest.approx(2e-9 + 2 * 0.25**2)  # parallel axis about the composite com
 
 
+def test_length_scale_variant():
+    """Every length scales (links, centres of mass, payload position), inertias by the square."""
+    p = arm.params_from_model(base.compile_root(arm.build(length_scale=0.05, payload_mass=0.5)))
+    assert (p.l1, p.lc1) == pytest.approx((0.05, 0.05), rel=1e-15)
+    assert p.l2 == pytest.approx(0.05, rel=1e-12) and p.m2 == pytest.approx(1.5)
+    assert p.I1 == pytest.approx(1e-9 * 0.05**2, rel=1e-12)
+    assert (p.m1, p.g) == (1.0, 9.81)
+
+
 @pytest.mark.parametrize("change", [{"payload_mass": -1.0}, {"mass_scale": 0.0},
-                                    {"payload_mass": float("nan")}])
+                                    {"payload_mass": float("nan")}, {"length_scale": 0.0},
+                                    {"length_scale": [1.0, 2.0]}, {"length_scale": float("inf")}])
 def test_bad_variants_are_rejected(change):
     from el_harness.errors import ModelError
 

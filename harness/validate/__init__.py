@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from el_harness.validate import accuracy, crosscheck, identities
+from el_harness.errors import ModelError
+from el_harness.validate import accuracy, crosscheck, identities, reference, refcheck
 from el_harness.sim import capi
 from el_harness.validate.checks import CheckResult
 from el_harness.sim.plant import Plant
@@ -15,10 +16,14 @@ class ModelReport:
     plant: Plant
     checks: list[CheckResult]
     accuracy: accuracy.AccuracyResult | None
+    reference: "refcheck.ReferenceReport | None" = None
+    """engine–Pinocchio and twin–Pinocchio pairs (None when Pinocchio is not installed)."""
+    reference_note: str | None = None
+    """Why the Pinocchio pairs are missing (the extra that installs them)."""
 
     @property
     def passed(self) -> bool:
-        return all(c.passed for c in self.checks)
+        return all(c.passed for c in self.checks) and (self.reference is None or self.reference.passed)
 
     def to_json(self) -> dict:
         return {
@@ -27,11 +32,16 @@ class ModelReport:
             "passed": self.passed,
             "checks": {c.name: c.to_json() for c in self.checks},
             "accuracy": self.accuracy.to_json() if self.accuracy else None,
+            "reference": self.reference.to_json() if self.reference else None,
+            "reference_note": self.reference_note,
         }
 
 
-def validate_plant(plant: Plant, samples: int, seed: int, *, with_accuracy: bool = True) -> ModelReport:
-    """Runs the engine comparisons, the identities and (optionally) the accuracy study."""
+def validate_plant(plant: Plant, samples: int, seed: int, *, with_accuracy: bool = True,
+                   with_reference: bool = True) -> ModelReport:
+    """Runs the engine comparisons, the identities and (optionally) the accuracy study; with
+    Pinocchio installed (and ``with_reference``), also engine–Pinocchio and twin–Pinocchio:
+    three-way, each pair reported."""
     capi.require_jit("harness validate")
     with capi.engine_timers_off():
         qpos, qvel, qacc = crosscheck.sample_states(plant, samples, seed)
@@ -39,5 +49,33 @@ def validate_plant(plant: Plant, samples: int, seed: int, *, with_accuracy: bool
         checks = crosscheck.compare(plant, s)
         checks += [identities.check_spd(plant, s), identities.check_skew(plant, s),
                    identities.check_power(plant, seed)]
+        ref_report, note = None, None
+        if with_reference:
+            if reference.available():
+                ref_report = refcheck.validate_model(plant.model, samples, seed, source=plant.source)
+                ref = reference.build(plant.model)
+                twin, twin_notes = refcheck.twin_checks(plant, ref, qpos, qvel, qacc)
+                ref_report.pairs[refcheck.PAIR_TWIN] = twin
+                ref_report.notes.extend(twin_notes)
+            else:
+                note = (f"engine-pinocchio and twin-pinocchio not run: Pinocchio is not installed "
+                        f"({reference.INSTALL_HINT})")
         acc = accuracy.study(plant, seed) if with_accuracy else None
-    return ModelReport(plant, checks, acc)
+    return ModelReport(plant, checks, acc, ref_report, note)
+
+
+def validate_mjcf(path, samples: int, seed: int) -> "refcheck.ReferenceReport":
+    """``harness validate --mjcf FILE`` without a twin: MuJoCo against Pinocchio.
+
+    Raises:
+      ModelError: the file does not compile, or has no degrees of freedom (exit 2).
+      MissingReference: Pinocchio is not installed (exit 2, names the extra).
+    """
+    from el_harness.models import base
+
+    model = base.compile_path(path)
+    if model.nv == 0:
+        raise ModelError(f"{path} has no degrees of freedom: nothing to validate")
+    reference.import_pinocchio()
+    with capi.engine_timers_off():
+        return refcheck.validate_model(model, samples, seed, source=str(path))

@@ -1,6 +1,6 @@
 """Engine accuracy study: MuJoCo's integrators against a high-accuracy analytic solution.
 
-The same seeded multisine input drives the engine with each integrator over a ladder of
+The same seeded multisine input (amplitude: the plant's probe force, ``checks.probe_scales``) drives the engine with each integrator over a ladder of
 timesteps and a DOP853 solution of the analytic model. The engine holds ``ctrl`` constant
 over each step, so the input here is held constant over a grid of ``HOLD`` = 10 ms that every
 timestep of the ladder divides: engine and reference then see exactly the same signal, and
@@ -23,6 +23,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from el_harness.sim import engine
+from el_harness.validate import checks
 from el_harness.validate.identities import multisine
 from el_harness.sim.plant import INTEGRATORS, Plant
 
@@ -154,7 +155,11 @@ def study(plant: Plant, seed: int = 0, ladder=LADDER, integrators=tuple(INTEGRAT
           duration: float = DURATION) -> AccuracyResult:
     nhold = int(round(duration / HOLD))
     rng = np.random.default_rng(seed)
-    inputs = multisine(rng, np.arange(nhold) * HOLD, plant.model.nu, plant.module.FORCE_SCALE)
+    # The probe-force amplitude per actuator (checks.probe_scales: the module's FORCE_SCALE on
+    # its nominal model, scaled with a variant; derived from the model otherwise).
+    force = checks.probe_scales(plant).force
+    act_dof = [plant.model.jnt_dofadr[plant.model.actuator_trnid[a, 0]] for a in range(plant.model.nu)]
+    inputs = multisine(rng, np.arange(nhold) * HOLD, plant.model.nu, force[act_dof])
     x0 = np.concatenate([plant.module.QPOS0, plant.module.QVEL0]).astype(float)
     ref = reference(plant, inputs, x0, REF_RTOL, REF_ATOL)
     ref_loose = reference(plant, inputs, x0, REF_RTOL * 100, REF_ATOL * 100)

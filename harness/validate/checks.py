@@ -1,17 +1,37 @@
-"""The result of one check: errors, tolerance with its reason, and its negative control.
+"""The result of one check, the model's own scales, and errors relative to them.
 
 A check passes only when its error is within tolerance *and* its negative control (the same
 check applied to a deliberately wrong input) fails. A negative control that passes means
 the check cannot detect the error it exists for, so the check itself is reported failed.
+
+Every tolerance is relative to a magnitude of the model itself (max |M| over the samples, the
+largest generalized force at the sampled states, the largest power along a trajectory), never
+to an absolute floor: a 1 g arm and a 100 kg arm are checked alike. The detection threshold of
+a check is its tolerance times that scale (``CheckResult.threshold``, in the quantity's unit);
+each negative control is a perturbation of ``CONTROL_MULTIPLE`` × that threshold.
+
+``probe_scales`` derives the cross-check's sample ranges and the probe forces (power balance,
+accuracy study) from the model's masses, lengths, inertias, limits, stiffness, damping and
+gravity (``derived_scales``); a model module's ``SAMPLE_SCALE`` / ``FORCE_SCALE`` override
+them, as values for the module's own nominal MJCF, carried to a scaled or edited model by the
+ratio of its derived scales to the nominal model's (so the paper's models keep exactly their
+inputs at nominal size and scale with a variant).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
+import mujoco
 import numpy as np
-from numba import njit
+
+EPS = float(np.finfo(float).eps)
+CONTROL_MULTIPLE = 2.0
+"""A negative control moves the checked quantity by this multiple of the check's detection
+threshold: twice the smallest change the check can see, so a check that passes its nominal
+comparison must fail its control, whatever the model's scale."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,11 +51,22 @@ class CheckResult:
     max_abs_error: float
     max_rel_error: float
     tolerance: float
+    """Relative tolerance: the largest error allowed, divided by ``scale``."""
     reason: str
     within_tolerance: bool
     control: Control
     samples: int
     extra: dict = dataclasses.field(default_factory=dict)
+    scale: float = math.nan
+    """The model's own magnitude the errors are relative to (in ``unit``)."""
+    unit: str = ""
+    derivation: str = ""
+    """How the tolerance was derived, with the numbers (one line)."""
+
+    @property
+    def threshold(self) -> float:
+        """Detection threshold in the quantity's unit: tolerance × scale."""
+        return self.tolerance * self.scale
 
     @property
     def passed(self) -> bool:
@@ -46,6 +77,10 @@ class CheckResult:
             "max_abs_error": self.max_abs_error,
             "max_rel_error": self.max_rel_error,
             "tolerance": self.tolerance,
+            "tolerance_derivation": self.derivation,
+            "threshold": self.threshold,
+            "scale": self.scale,
+            "unit": self.unit,
             "reason": self.reason,
             "passed": self.passed,
             "within_tolerance": self.within_tolerance,
@@ -55,35 +90,207 @@ class CheckResult:
         }
 
 
-def relative_errors(actual: np.ndarray, expected: np.ndarray, floor: float) -> tuple[float, float]:
-    """Max absolute and max normwise-relative error over a batch, with an absolute floor.
+def scaled_errors(actual: np.ndarray, expected: np.ndarray, scale: float) -> tuple[float, float]:
+    """Max absolute error over a batch and that error relative to ``scale`` (no floor).
 
-    Per sample i: |a_i − e_i|_∞ / max(|e_i|_∞, floor). The floor (in the quantity's SI unit)
-    keeps a zero expected value (e.g. no passive force) from turning rounding into ∞.
-
-    Args:
-      actual, expected: arrays of shape (n, ...).
-      floor: the absolute scale below which errors are compared absolutely.
+    ``scale`` is a magnitude of the model (e.g. max |M| over the samples). A non-finite value
+    on either side gives (inf, inf); a zero scale gives a relative error of 0 when the error
+    is 0 too, and inf otherwise.
     """
-    n = actual.shape[0]
-    a = np.ascontiguousarray(actual, dtype=np.float64).reshape(n, -1)
-    e = np.ascontiguousarray(expected, dtype=np.float64).reshape(n, -1)
-    return _relative_errors(a, e, float(floor))
+    a = np.asarray(actual, dtype=np.float64)
+    e = np.asarray(expected, dtype=np.float64)
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(e))):
+        return math.inf, math.inf
+    err = float(np.abs(a - e).max(initial=0.0))
+    if scale > 0:
+        return err, err / scale
+    return err, (0.0 if err == 0 else math.inf)
 
 
-@njit(cache=True, error_model="numpy")
-def _relative_errors(a, e, floor):
-    max_abs = 0.0
-    max_rel = 0.0
-    for i in range(a.shape[0]):
-        diff = 0.0
-        scale = floor
-        for j in range(a.shape[1]):
-            d = abs(a[i, j] - e[i, j])
-            if not (math.isfinite(d) and math.isfinite(e[i, j])):
-                return math.inf, math.inf
-            diff = max(diff, d)
-            scale = max(scale, abs(e[i, j]))
-        max_abs = max(max_abs, diff)
-        max_rel = max(max_rel, diff / scale)
-    return max_abs, max_rel
+def units(model: mujoco.MjModel) -> dict[str, str]:
+    """Units of the generalized quantities: inertia, force, coordinate, velocity."""
+    kinds = {int(model.jnt_type[model.dof_jntid[j]]) for j in range(model.nv)}
+    hinge, slide = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
+    if kinds == {hinge}:
+        return {"M": "kg m²", "force": "N m", "q": "rad", "v": "rad/s", "a": "rad/s²"}
+    if kinds == {slide}:
+        return {"M": "kg", "force": "N", "q": "m", "v": "m/s", "a": "m/s²"}
+    return {"M": "SI", "force": "SI", "q": "SI", "v": "SI", "a": "SI"}
+
+
+@dataclasses.dataclass(frozen=True)
+class Scales:
+    """The magnitudes the checks probe a model at, per dof, each with how it was obtained."""
+
+    q_low: np.ndarray
+    q_high: np.ndarray
+    """Sample range of each coordinate (rad or m)."""
+    v_half: np.ndarray
+    a_half: np.ndarray
+    """Half-ranges of the sampled velocities and accelerations."""
+    force: np.ndarray
+    """Amplitude of the open-loop probe forces per dof (N m or N)."""
+    omega: float
+    """The model's characteristic rate [1/s] (derived, before any override)."""
+    length: float
+    """The model's characteristic length [m] (derived)."""
+    derivation: dict
+    """"samples", "force", "omega", "length" -> one line each."""
+
+    @property
+    def rate(self) -> float:
+        """The sampling's rate [1/s]: max over dofs of velocity half-range / coordinate half-range."""
+        return float(np.max(self.v_half / (0.5 * (self.q_high - self.q_low))))
+
+    def to_json(self) -> dict:
+        return {"q_low": self.q_low.tolist(), "q_high": self.q_high.tolist(),
+                "v_half": self.v_half.tolist(), "a_half": self.a_half.tolist(),
+                "force": self.force.tolist(), "omega": self.omega, "length": self.length,
+                "rate": self.rate, "derivation": dict(self.derivation)}
+
+
+def _subtree(model: mujoco.MjModel, body: int) -> list[int]:
+    out = []
+    for b in range(1, model.nbody):
+        a = b
+        while a > 0 and a != body:
+            a = int(model.body_parentid[a])
+        if a == body:
+            out.append(b)
+    return out
+
+
+def derived_scales(model: mujoco.MjModel) -> Scales:
+    """Sample ranges and probe forces from the model's own magnitudes (hinge and slide joints).
+
+    At the reference pose qpos0, per dof j: the inertia M_jj (``mj_fullM``, armature included);
+    the characteristic length L (the largest distance of a body's centre of mass from a hinge
+    axis moving it; MuJoCo's ``stat.extent`` for a model without such a lever, e.g. slides); the
+    largest gravity force G_j = |g| Σ m_b r_b (hinge, r_b the lever) or |g·axis| Σ m_b (slide);
+    the rate ω = max(√(G_j / (M_jj q_j)), √(k_j / M_jj), b_j / M_jj) with q_j = 1 rad (hinge) or
+    L (slide), the fastest of gravity, joint stiffness and damping (for a model with none of
+    them, 1/(1000 timesteps)). Then: coordinates within the joint range, or ±π (hinge) / ±L
+    (slide); velocities ±ω q_half; accelerations ±ω² q_half; probe force M_jj ω² q_j.
+    """
+    if model.nv != model.njnt or np.any((model.jnt_type != mujoco.mjtJoint.mjJNT_HINGE)
+                                        & (model.jnt_type != mujoco.mjtJoint.mjJNT_SLIDE)):
+        raise ValueError("derived_scales handles hinge and slide joints only")
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, M)
+    Mjj = np.diag(M).copy()
+    nv = model.nv
+    hinge = np.array([model.jnt_type[model.dof_jntid[j]] == mujoco.mjtJoint.mjJNT_HINGE for j in range(nv)])
+    gnorm = float(np.linalg.norm(model.opt.gravity))
+    lever = 0.0
+    G = np.zeros(nv)
+    for j in range(nv):
+        jnt = int(model.dof_jntid[j])
+        bodies = _subtree(model, int(model.jnt_bodyid[jnt]))
+        axis, anchor = data.xaxis[jnt], data.xanchor[jnt]
+        if hinge[j]:
+            for b in bodies:
+                d = data.xipos[b] - anchor
+                r = float(np.linalg.norm(d - (d @ axis) * axis))
+                lever = max(lever, r)
+                G[j] += gnorm * float(model.body_mass[b]) * r
+        else:
+            G[j] = abs(float(model.opt.gravity @ axis)) * float(sum(model.body_mass[b] for b in bodies))
+    if lever > 0:
+        length, length_why = lever, f"L = {lever:.3g} m, the largest centre-of-mass distance from a hinge axis"
+    else:
+        length = float(model.stat.extent)
+        length_why = f"L = {length:.3g} m, MuJoCo's stat.extent (no hinge lever in the model)"
+    qc = np.where(hinge, 1.0, length)
+    stiff = np.array([model.jnt_stiffness[model.dof_jntid[j]] for j in range(nv)])
+    rates = {"gravity": float(np.sqrt(np.max(G / (Mjj * qc)))),
+             "stiffness": float(np.sqrt(np.max(stiff / Mjj))),
+             "damping": float(np.max(model.dof_damping / Mjj))}
+    source = max(rates, key=rates.get)
+    omega = rates[source]
+    if omega > 0:
+        omega_why = (f"ω = {omega:.3g}/s from {source} (gravity {rates['gravity']:.3g}, stiffness "
+                     f"{rates['stiffness']:.3g}, damping {rates['damping']:.3g}; M_jj = "
+                     f"{', '.join(f'{x:.3g}' for x in Mjj)})")
+    else:
+        omega = 1.0 / (1000.0 * float(model.opt.timestep))
+        omega_why = f"ω = {omega:.3g}/s = 1/(1000 timesteps): no gravity, stiffness or damping"
+    lo, hi = np.empty(nv), np.empty(nv)
+    for j in range(nv):
+        jnt = int(model.dof_jntid[j])
+        if model.jnt_limited[jnt]:
+            lo[j], hi[j] = model.jnt_range[jnt]
+        else:
+            half = math.pi if hinge[j] else length
+            lo[j], hi[j] = -half, half
+    half = 0.5 * (hi - lo)
+    u = units(model)
+    samples_why = (f"q within the joint ranges or ±π rad (hinge) / ±L (slide); q̇ ±ω·q_half, "
+                   f"q̈ ±ω²·q_half: q̇ half-range {', '.join(f'{x:.3g}' for x in omega * half)} {u['v']}")
+    force = Mjj * omega ** 2 * qc
+    force_why = (f"M_jj ω² q_j (q_j = 1 rad or L): {', '.join(f'{x:.3g}' for x in force)} {u['force']}")
+    return Scales(lo, hi, omega * half, omega ** 2 * half, force, omega, length,
+                  {"samples": samples_why, "force": force_why, "omega": omega_why, "length": length_why})
+
+
+@functools.lru_cache(maxsize=8)
+def _nominal_scales(module_name: str, xml_path: str) -> Scales:
+    from el_harness.models import base
+
+    return derived_scales(base.compile_path(xml_path))
+
+
+def probe_scales(plant) -> Scales:
+    """The sample ranges and probe forces the checks use on ``plant``.
+
+    Derived from the model (``derived_scales``) unless the model module sets ``SAMPLE_SCALE``
+    (q, q̇, q̈ half-ranges) or ``FORCE_SCALE`` (probe-force amplitude). Such a value is the
+    module's choice for its own nominal MJCF (``XML_PATH``); on another model with the same
+    twin (a variant, a user's MJCF) it is multiplied per dof by the ratio of that model's
+    derived scale to the nominal model's, so it keeps its meaning at every size (ratio 1, the
+    value itself, on the nominal model).
+    """
+    d = derived_scales(plant.model)
+    module = plant.module
+    sample = getattr(module, "SAMPLE_SCALE", None)
+    force = getattr(module, "FORCE_SCALE", None)
+    if sample is None and force is None:
+        return d
+    nominal = None
+    xml = getattr(module, "XML_PATH", None)
+    if xml is not None:
+        nom = _nominal_scales(module.__name__, str(xml))
+        if nom.force.shape == d.force.shape:
+            nominal = nom
+    why = dict(d.derivation)
+    q_low, q_high, v_half, a_half, f = d.q_low, d.q_high, d.v_half, d.a_half, d.force
+    name = module.__name__.rsplit(".", 1)[-1]
+    if sample is not None:
+        sq, sv, sa = (float(x) for x in sample)
+        if nominal is None:
+            rq = rv = ra = np.ones(plant.nv)
+            why["samples"] = f"{name}.SAMPLE_SCALE {tuple(sample)} (fixed)"
+        else:
+            rq = (d.q_high - d.q_low) / (nominal.q_high - nominal.q_low)
+            rv, ra = d.v_half / nominal.v_half, d.a_half / nominal.a_half
+            why["samples"] = (f"{name}.SAMPLE_SCALE (±{sq:.4g}, ±{sv:.4g}, ±{sa:.4g}) of its nominal model, × this "
+                              f"model's derived ranges / nominal: q {_ratios(rq)}, q̇ {_ratios(rv)}, q̈ {_ratios(ra)}")
+        q_high = sq * rq
+        q_low = -q_high
+        v_half, a_half = sv * rv, sa * ra
+    if force is not None:
+        if nominal is None:
+            f = np.full(plant.nv, float(force))
+            why["force"] = f"{name}.FORCE_SCALE {float(force):g} (fixed)"
+        else:
+            r = d.force / nominal.force
+            f = float(force) * r
+            why["force"] = (f"{name}.FORCE_SCALE {float(force):g} of its nominal model × derived force / nominal "
+                            f"{_ratios(r)} = {', '.join(f'{x:.4g}' for x in f)} {units(plant.model)['force']}")
+    return Scales(q_low, q_high, v_half, a_half, f, d.omega, d.length, why)
+
+
+def _ratios(r: np.ndarray) -> str:
+    r = np.asarray(r, dtype=float)
+    return f"{r[0]:.4g}" if np.all(r == r[0]) else "(" + ", ".join(f"{x:.4g}" for x in r) + ")"

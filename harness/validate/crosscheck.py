@@ -7,9 +7,11 @@ For N seeded random states (q, q̇, q̈) of a plant, compare:
 - passive(q, q̇)              against ``qfrc_passive`` (springs and dampers);
 - M q̈ + C q̇ + G − passive   against ``qfrc_inverse`` from ``mj_inverse``.
 
-Each comparison has a negative control: the same comparison with one analytic parameter
-perturbed by 10× the tolerance (relatively, or absolutely when the parameter is 0), which
-must fail. The engine is called in one compiled loop (``el_harness.sim.capi``: MuJoCo's C functions from
+Errors are relative to the model's own magnitudes: M's to max |M| over the samples, the
+forces' to the largest generalized force at the sampled states (|M q̈|, |qfrc_bias|,
+|qfrc_passive|, |qfrc_inverse|). Each comparison has a negative control: one analytic
+parameter moved just enough to change the compared quantity by ``CONTROL_MULTIPLE`` (2) ×
+the check's detection threshold (tolerance × scale), which must fail. The engine is called in one compiled loop (``el_harness.sim.capi``: MuJoCo's C functions from
 numba); the analytic side is evaluated over the whole batch at once by the models' compiled
 kernels.
 """
@@ -23,19 +25,24 @@ import numpy as np
 from numba import njit
 
 from el_harness.sim import capi, engine
-from el_harness.validate.checks import CheckResult, Control, relative_errors
+from el_harness.validate import checks
+from el_harness.validate.checks import CheckResult, Control, scaled_errors
 from el_harness.errors import EngineError, InputError
 from el_harness.sim.plant import Plant
 
 # All four comparisons are between two double-precision evaluations of the same closed-form
-# quantities (CRB/RNE against the analytic formulas, 1e-9 kg m² tip inertia included), so only
-# rounding separates them: ~1e-15 relative on O(1–100) magnitudes. 1e-10 leaves five orders
-# for rounding yet sits below the smallest modelled effect (the 1e-9 inertia, 2e-10 of |M|).
-TOLERANCE = 1e-10
-TOLERANCE_REASON = ("rounding-only difference (~1e-15) with 5 orders of margin, below the "
-                    "1e-9 kg m² tip inertia so a missing term fails")
-FLOOR = 1.0
-MJ_MAXVAL = 1e10  # mjMAXVAL: MuJoCo resets a state beyond this  # SI unit of each quantity: below 1 N (N m, kg m²) errors count absolutely.
+# quantities (CRB/RNE against the analytic formulas, the 1e-9 kg m² tip inertia included), so
+# only rounding separates them. Relative to the quantity's largest magnitude over the samples
+# that is a few eps: measured ≤ 3 eps (6.8e-16) for M, bias and inverse on the arm and the car
+# from 1 g / 5 cm to 100 kg / 5 m (tests/test_scaled_models.py). 1000 eps (2.2e-13) leaves two
+# orders for MJCFs that compose bodies differently (rotated frames, composite links) and still
+# sees 2.2e-13 of the model's own scale: the paper arm's 1e-9 kg m² tip inertia (2e-10 of max
+# |M|) and an unmodelled armature of 0.1 % at any scale.
+TOLERANCE_EPS = 1000.0
+TOLERANCE = TOLERANCE_EPS * checks.EPS
+TOLERANCE_REASON = ("rounding-only difference (measured ≤ 3 eps of the model's own scale at every "
+                    "size) with two orders of margin; sees 2.2e-13 of that scale")
+MJ_MAXVAL = 1e10  # mjMAXVAL: MuJoCo resets a state beyond this.
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,13 +58,14 @@ class EngineSamples:
     inverse: np.ndarray
 
 
-def sample_states(plant: Plant, n: int, seed: int):
-    """Seeded uniform states within the module's ``SAMPLE_SCALE`` (q, q̇, q̈ half-ranges)."""
+def sample_states(plant: Plant, n: int, seed: int, scales: checks.Scales | None = None):
+    """Seeded uniform states within the plant's probe scales (``checks.probe_scales``): q in
+    its sample range, q̇ and q̈ within their half-ranges, per dof."""
+    sc = checks.probe_scales(plant) if scales is None else scales
     rng = np.random.default_rng(seed)
-    sq, sv, sa = plant.module.SAMPLE_SCALE
     nv = plant.nv
-    return (rng.uniform(-sq, sq, (n, nv)), rng.uniform(-sv, sv, (n, nv)),
-            rng.uniform(-sa, sa, (n, nv)))
+    return (rng.uniform(sc.q_low, sc.q_high, (n, nv)), rng.uniform(-sc.v_half, sc.v_half, (n, nv)),
+            rng.uniform(-sc.a_half, sc.a_half, (n, nv)))
 
 
 def engine_samples(plant: Plant, qpos: np.ndarray, qvel: np.ndarray, qacc: np.ndarray) -> EngineSamples:
@@ -112,9 +120,16 @@ def _engine_loop(forward, inverse_fn, fullM, mp, dp, qpos, qvel, qacc, d_qpos, d
             inverse[i, j] = d_inverse[j]
 
 
-def analytic_terms(plant: Plant, params, s: EngineSamples) -> dict[str, np.ndarray]:
-    """The analytic counterparts of each engine quantity, over the whole batch."""
+def analytic_terms(plant: Plant, params, s: EngineSamples, only: str | None = None) -> dict[str, np.ndarray]:
+    """The analytic counterparts of each engine quantity, over the whole batch (``only``: just
+    that one, for the negative controls)."""
     M, c, g, p = plant.module.terms(s.qpos, s.qvel, params)
+    if only == "mass_matrix":
+        return {"mass_matrix": M}
+    if only == "passive":
+        return {"passive": p}
+    if only == "bias":
+        return {"bias": c + g}
     inverse = np.einsum("nij,nj->ni", M, s.qacc) + c + g - p
     return {"mass_matrix": M, "bias": c + g, "passive": p, "inverse_dynamics": inverse}
 
@@ -127,30 +142,84 @@ COMPARISONS = (
 )
 
 
-def perturbed(params, name: str, tolerance: float):
-    """``params`` with one field moved by 10× the tolerance (relative, or absolute at 0)."""
-    value = getattr(params, name)
-    new = value * (1 + 10 * tolerance) if value != 0 else 10 * tolerance
-    return params.replace(**{name: new})
+def sized_perturbation(plant: Plant, s: EngineSamples, pname: str, quantity: str, base: np.ndarray,
+                       target: float, probes: dict | None = None):
+    """``plant.params`` with ``pname`` moved so that the analytic ``quantity`` changes by
+    ``target`` (max abs over the samples): (params, their analytic terms, the change).
+
+    A probe (relative 1e-6, or 1 in the parameter's unit when it is 0: only the starting
+    point) gives the response; secant steps then rescale the change until it is within 5 % of
+    ``target`` (one step for the linear parameters the models name). ``probes`` caches the
+    probe's terms per parameter across quantities. The change is 0 when the parameter does not
+    move the quantity at these samples.
+    """
+    value = float(getattr(plant.params, pname))
+    step = value * 1e-6 if value != 0 else 1.0
+    key = (pname, quantity if quantity != "inverse_dynamics" else None)
+    if probes is not None and key in probes:
+        new, terms = probes[key]
+    else:
+        new = plant.params.replace(**{pname: value + step})
+        terms = analytic_terms(plant, new, s, only=quantity)
+        if probes is not None:
+            probes[key] = (new, terms)
+    for _ in range(4):
+        change = float(np.abs(terms[quantity] - base).max())
+        if not (change > 0 and np.isfinite(change)):
+            return new, terms, 0.0
+        if abs(change / target - 1.0) <= 0.05:
+            break
+        step = (getattr(new, pname) - value) * target / change
+        new = plant.params.replace(**{pname: value + step})
+        terms = analytic_terms(plant, new, s, only=quantity)
+    else:
+        change = float(np.abs(terms[quantity] - base).max())
+    return new, terms, change
+
+
+def force_scale(plant: Plant, s: EngineSamples) -> float:
+    """The largest generalized force at the sampled states: |M q̈|, |bias|, |passive|, |inverse|."""
+    Mqacc = np.einsum("nij,nj->ni", s.M, s.qacc)
+    return float(max(np.abs(x).max(initial=0.0) for x in (Mqacc, s.bias, s.passive, s.inverse)))
 
 
 def compare(plant: Plant, s: EngineSamples) -> list[CheckResult]:
     """The four engine comparisons, each with its negative control."""
     results = []
     nominal = analytic_terms(plant, plant.params, s)
-    controls = {}  # one analytic evaluation per perturbed parameter
+    u = checks.units(plant.model)
+    scales = {"M": (float(np.abs(s.M).max(initial=0.0)), "max|M|", u["M"]),
+              "F": (force_scale(plant, s), "max generalized force", u["force"])}
+    probe = checks.probe_scales(plant).to_json()
+    probes = {}  # one probe evaluation per perturbed parameter
     for name, field, what in COMPARISONS:
+        # The sample ranges' derivation travels with the first comparison (report and JSON).
+        extra = {"what": what, **({"probe_scales": probe} if name == "mass_matrix" else {})}
         expected = getattr(s, field)
-        abs_err, rel_err = relative_errors(nominal[name], expected, FLOOR)
+        scale, scale_name, unit = scales["M" if name == "mass_matrix" else "F"]
+        abs_err, rel_err = scaled_errors(nominal[name], expected, scale)
+        threshold = TOLERANCE * scale
+        derivation = (f"tolerance {threshold:.2g} {unit} = {TOLERANCE_EPS:g} × eps × {scale_name} "
+                      f"({scale:.4g} {unit})")
         pname = plant.module.NEGATIVE_CONTROL_PARAM[name]
-        if pname not in controls:
-            controls[pname] = analytic_terms(plant, perturbed(plant.params, pname, TOLERANCE), s)
-        bad = controls[pname][name]
-        c_abs, c_rel = relative_errors(bad, expected, FLOOR)
-        control = Control(f"{pname} perturbed by 10x tolerance", c_abs, c_rel,
-                          failed=not c_rel <= TOLERANCE)
+        target = checks.CONTROL_MULTIPLE * threshold
+        bad_params, bad_terms, change = sized_perturbation(plant, s, pname, name, nominal[name], target, probes)
+        if change > 0:
+            bad = bad_terms[name]
+            c_abs, c_rel = scaled_errors(bad, expected, scale)
+            old, new = getattr(plant.params, pname), getattr(bad_params, pname)
+            moved = f"relatively by {(new - old) / old:.3g}" if old != 0 else f"from 0 to {new:.3g}"
+            desc = (f"{pname} moved {moved}: changes {name} by {change:.3g} {unit} "
+                    f"= {change / threshold:.2f} × the detection threshold")
+            failed = not c_rel <= TOLERANCE
+        else:
+            c_abs = c_rel = 0.0
+            desc = f"{pname} does not change {name} at these samples: no control"
+            failed = False
+        control = Control(desc, c_abs, c_rel, failed=failed)
         results.append(CheckResult(name=name, max_abs_error=abs_err, max_rel_error=rel_err,
                                    tolerance=TOLERANCE, reason=TOLERANCE_REASON,
                                    within_tolerance=rel_err <= TOLERANCE, control=control,
-                                   samples=s.qpos.shape[0], extra={"what": what}))
+                                   samples=s.qpos.shape[0], extra=extra,
+                                   scale=scale, unit=unit, derivation=derivation))
     return results

@@ -6,8 +6,13 @@
   damper) with MuJoCo's own energy (its potential already holds the joint springs, so the
   spring force is not counted again).
 
-Each has a negative control that must fail: an indefinite matrix, a C with the right C q̇
-that is not the Christoffel form, the power balance with the damper term dropped.
+Errors are relative to the model's own magnitudes (max |M|; max |Ṁ|, |2C|; the largest power
+term along the trajectory); the finite-difference steps follow the model's rate and each
+tolerance is a margin over that difference's own error bound (rounding from the magnitudes,
+truncation by step doubling). Each has a negative control that must fail, sized at
+``CONTROL_MULTIPLE`` × the check's detection threshold where the check measures a size: an
+asymmetry of M (and an indefinite M), a C moved towards one with the right C q̇ that is not
+the Christoffel form, the damper (or applied-force) power misestimated.
 """
 
 from __future__ import annotations
@@ -20,24 +25,43 @@ import numpy as np
 from numba import njit
 
 from el_harness.sim import engine
-from el_harness.validate.checks import CheckResult, Control
+from el_harness.validate import checks
+from el_harness.validate.checks import EPS, CheckResult, Control
 from el_harness.validate.crosscheck import EngineSamples
 from el_harness.sim.plant import Plant
 
-SPD_TOLERANCE = 1e-12
-SPD_REASON = ("both sides fill M from one expression per entry pair; asymmetry beyond "
-              "rounding (1e-16) is a bug; also requires min eigenvalue > 0")
+# M is filled symmetric by both sides (mj_fullM copies one triangle, the analytic kernel
+# assigns M[1, 0] = M[0, 1]): an asymmetry beyond the rounding of one entry (eps × max|M|) is
+# a bug; 100 eps leaves two orders. Positive definiteness: min eigenvalue > 0 (scale-free).
+SPD_TOLERANCE_EPS = 100.0
+SPD_TOLERANCE = SPD_TOLERANCE_EPS * EPS
+SPD_REASON = ("both sides fill M symmetric; asymmetry beyond the rounding of one entry "
+              "(eps × max|M|) is a bug, 100× margin; also requires min eigenvalue > 0")
 
-SKEW_TOLERANCE = 1e-9
-SKEW_REASON = ("5-point difference of M with h = 2e-4 s: truncation h⁴|M⁽⁵⁾|/30 ≈ 3e-13, "
-               "rounding ≈ 1e-16·|M|/h ≈ 4e-12; 1e-9 leaves 2 orders")
-SKEW_STEP = 2e-4
+# Ṁ by a 5-point difference of the analytic M along q̇ with h = SKEW_STEP_RATE / rate, the
+# sampling's rate max q̇_half / q_half (2e-4 s on the paper's arm, as before). Its error bound:
+# rounding 2 × 1.5 × ROUNDING_EPS × eps × max|M| / h (the stencil's weights sum to 18/12, M
+# entries carry a few eps, N + Nᵀ doubles it) plus the truncation estimated by step doubling,
+# |Ṁ(2h) − Ṁ(h)| / 15 (5-point error ∝ h⁴), doubled. The tolerance is SKEW_MARGIN × that
+# bound, relative to max(|Ṁ|, |2C|) over the samples; measured errors are 1/40–1/100 of it.
+SKEW_STEP_RATE = 2e-4 * 5.0 / math.pi
+SKEW_MARGIN = 10.0
+ROUNDING_EPS = 4.0
+SKEW_REASON = ("10 × the 5-point difference's own error bound: rounding 12 eps max|M|/h plus "
+               "truncation by step doubling")
 
-POWER_TOLERANCE = 1e-8
-POWER_REASON = ("5-point difference of MuJoCo's energy along (q̇, q̈) with h = 1e-4 s: "
-                "truncation ≈ 1e-11, rounding ≈ 1e-16·|E|/h ≈ 2e-11 W; 1e-8 leaves 2 orders")
-POWER_STEP = 1e-4
-POWER_STEPS = 500  # 0.5 s of forced RK4 trajectory at dt = 1e-3 s
+# Power balance: d(T+V)/dt by a 5-point difference of MuJoCo's energy along (q̇, q̈) with
+# h = POWER_STEP_RATE / rate (1e-4 s on the paper's arm, as before), on a forced RK4 trajectory
+# of POWER_STEPS steps of dt = min(1e-3 s, POWER_DT_RATE / rate). Error bound: rounding
+# 1.5 × ROUNDING_EPS × eps × max|E| / h (|E| = |T| + |V|) plus the step-doubling truncation
+# estimate |D(2h) − D(h)| / 15, plus the sum's own rounding; tolerance POWER_MARGIN × that,
+# relative to the largest power term along the trajectory.
+POWER_STEP_RATE = 1e-4 * 5.0 / math.pi
+POWER_DT_RATE = 0.05
+POWER_MARGIN = 10.0
+POWER_REASON = ("10 × the 5-point difference's own error bound: rounding 6 eps max|E|/h plus "
+                "truncation by step doubling")
+POWER_STEPS = 500  # forced RK4 trajectory: 0.5 s at dt = 1e-3 s on the paper's models
 
 
 @njit(cache=True, error_model="numpy")
@@ -62,64 +86,103 @@ def _spd_kernel(Ms, out):
         out[k, 0], out[k, 1], out[k, 2], out[k, 3] = asym, scale, lo, hi
 
 
-def _spd_metrics(Ms: np.ndarray):
+def _spd_metrics(Ms: np.ndarray, scale: float):
     out = np.empty((Ms.shape[0], 4))
     _spd_kernel(np.ascontiguousarray(Ms), out)
-    asym, scale, lo, hi = out.T
+    asym, _, lo, hi = out.T
     tiny = np.finfo(float).tiny
-    rel = float((asym / np.maximum(scale, tiny)).max())
+    a = float(asym.max())
+    rel = a / scale if scale > 0 else (0.0 if a == 0 else math.inf)
     min_ratio = float((lo / np.maximum(hi, tiny)).min())
     ok = rel <= SPD_TOLERANCE and float(lo.min()) > 0
-    return float(asym.max()), rel, float(lo.min()), min_ratio, ok
+    return a, rel, float(lo.min()), min_ratio, ok
 
 
 def check_spd(plant: Plant, s: EngineSamples) -> CheckResult:
     M_analytic = plant.module.M(s.qpos, plant.params)
     Ms = np.concatenate([s.M, M_analytic])
-    a, r, lam, ratio, ok = _spd_metrics(Ms)
+    scale = float(np.abs(Ms).max())
+    unit = checks.units(plant.model)["M"]
+    threshold = SPD_TOLERANCE * scale
+    a, r, lam, ratio, ok = _spd_metrics(Ms, scale)
+    # Two controls, both must fail: an asymmetry of 2 × the detection threshold in one
+    # off-diagonal entry (the size the check measures), and an indefinite matrix.
+    asym = Ms.copy()
+    if plant.nv > 1:
+        asym[:, 0, -1] += checks.CONTROL_MULTIPLE * threshold
+    ca, cr, _, _, aok = _spd_metrics(asym, scale)
     bad = Ms.copy()
     bad[:, -1, -1] *= -1.0  # indefinite: one diagonal entry negated
-    ca, cr, clam, _, cok = _spd_metrics(bad)
-    control = Control(f"last diagonal entry negated (min eigenvalue {clam:.3g})", ca, cr, failed=not cok)
+    _, _, clam, _, cok = _spd_metrics(bad, scale)
+    failed = not cok and (plant.nv == 1 or not aok)
+    desc = (f"M[0, {plant.nv - 1}] moved by {checks.CONTROL_MULTIPLE:g} × the detection threshold "
+            f"({checks.CONTROL_MULTIPLE * threshold:.2g} {unit}); and last diagonal entry negated "
+            f"(min eigenvalue {clam:.3g})") if plant.nv > 1 else f"diagonal negated (min eigenvalue {clam:.3g})"
+    control = Control(desc, ca, cr, failed=failed)
+    derivation = (f"tolerance {threshold:.2g} {unit} = {SPD_TOLERANCE_EPS:g} × eps × max|M| "
+                  f"({scale:.4g} {unit}); min eigenvalue > 0")
     return CheckResult("spd", a, r, SPD_TOLERANCE, SPD_REASON, ok, control, Ms.shape[0],
                        extra={"what": "M symmetric positive definite (engine and analytic)",
-                              "min_eigenvalue": lam, "min_eigenvalue_ratio": ratio})
+                              "min_eigenvalue": lam, "min_eigenvalue_ratio": ratio},
+                       scale=scale, unit=unit, derivation=derivation)
 
 
-def _mdot(plant: Plant, q: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-    h = SKEW_STEP
+def _mdot(plant: Plant, q: np.ndarray, qvel: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ṁ along q̇ by the 5-point difference with step h and with 2h (for the truncation estimate)."""
     Mf = plant.module.M
     p = plant.params
-    return (Mf(q - 2 * h * qvel, p) - 8 * Mf(q - h * qvel, p) + 8 * Mf(q + h * qvel, p)
-            - Mf(q + 2 * h * qvel, p)) / (12 * h)
+    Mk = {k: Mf(q + k * h * qvel, p) for k in (-4, -2, -1, 1, 2, 4)}
+    d1 = (Mk[-2] - 8 * Mk[-1] + 8 * Mk[1] - Mk[2]) / (12 * h)
+    d2 = (Mk[-4] - 8 * Mk[-2] + 8 * Mk[2] - Mk[4]) / (24 * h)
+    return d1, d2
 
 
-def _skew_error(Mdot: np.ndarray, C: np.ndarray):
-    N = Mdot - 2 * C
-    sym = N + np.swapaxes(N, -1, -2)
-    scale = np.maximum(np.abs(Mdot), np.abs(2 * C))
-    return _rel(sym, scale)
-
-
-def _rel(err: np.ndarray, scale: np.ndarray):
-    n = err.shape[0]
-    e = np.abs(err).reshape(n, -1).max(axis=1)
-    sc = np.maximum(np.abs(scale).reshape(n, -1).max(axis=1), 1.0)
-    return float(e.max()), float((e / sc).max())
+def _sym(N: np.ndarray) -> np.ndarray:
+    return N + np.swapaxes(N, -1, -2)
 
 
 def check_skew(plant: Plant, s: EngineSamples) -> CheckResult:
-    Mdot = _mdot(plant, s.qpos, s.qvel)
+    sc = checks.probe_scales(plant)
+    h = SKEW_STEP_RATE / sc.rate
+    Mdot, Mdot2 = _mdot(plant, s.qpos, s.qvel, h)
     C = plant.module.C(s.qpos, s.qvel, plant.params)
-    a, r = _skew_error(Mdot, C)
-    Cbad = plant.module.C_negative_control(s.qpos, s.qvel, plant.params)
-    ca, cr = _skew_error(Mdot, Cbad)
-    same = float(np.abs(np.einsum("nij,nj->ni", Cbad - C, s.qvel)).max())
-    control = Control(plant.module.C_CONTROL_DESCRIPTION, ca, cr, failed=not cr <= SKEW_TOLERANCE)
-    return CheckResult("skew", a, r, SKEW_TOLERANCE, SKEW_REASON, r <= SKEW_TOLERANCE, control,
-                       s.qpos.shape[0],
-                       extra={"what": "Ṁ − 2C skew-symmetric (|N + Nᵀ|, relative to |Ṁ|, |2C|)",
-                              "control_cqdot_difference": same})
+    Mmax = float(np.abs(s.M).max())
+    # Relative to the largest of |Ṁ|, |2C| and max|M| × the sampling's rate (the size Ṁ and
+    # C take on a configuration-dependent M; it keeps a constant M, whose Ṁ and C are 0 up to
+    # rounding, from being compared relative to its own rounding).
+    scale = float(max(np.abs(Mdot).max(), np.abs(2 * C).max(), Mmax * sc.rate))
+    rounding = 2 * 1.5 * ROUNDING_EPS * EPS * Mmax / h + 2 * ROUNDING_EPS * EPS * scale
+    truncation = 2 * float(np.abs(Mdot2 - Mdot).max()) / 15
+    threshold = float(SKEW_MARGIN * (rounding + truncation))
+    tol = threshold / scale if scale > 0 else math.inf
+    a = float(np.abs(_sym(Mdot - 2 * C)).max())
+    r = a / scale if scale > 0 else (0.0 if a == 0 else math.inf)
+    # Control: C moved towards one with the same C q̇ that is not the Christoffel form, by
+    # just enough to change |N + Nᵀ| by 2 × the detection threshold.
+    D = plant.module.C_negative_control(s.qpos, s.qvel, plant.params) - C
+    sens = float(np.abs(_sym(2 * D)).max())
+    unit = checks.units(plant.model)["M"] + "/s"
+    if sens > 0 and scale > 0:
+        delta = checks.CONTROL_MULTIPLE * threshold / sens
+        Cbad = C + delta * D
+        ca = float(np.abs(_sym(Mdot - 2 * Cbad)).max())
+        cr = ca / scale
+        same = float(np.abs(np.einsum("nij,nj->ni", Cbad - C, s.qvel)).max())
+        desc = (f"C moved by {delta:.3g} × ({plant.module.C_CONTROL_DESCRIPTION} − C): "
+                f"{checks.CONTROL_MULTIPLE:g} × the detection threshold")
+        failed = not cr <= tol
+    else:
+        ca = cr = same = 0.0
+        desc = "the control C equals C at these samples: no control"
+        failed = False
+    control = Control(desc, ca, cr, failed=failed)
+    derivation = (f"tolerance {threshold:.2g} {unit} = {SKEW_MARGIN:g} × (rounding {rounding:.2g} "
+                  f"[12 eps max|M| ({Mmax:.4g}) / h] + truncation {truncation:.2g} [step doubling]), "
+                  f"h = {h:.3g} s; relative to max(|Ṁ|, |2C|, max|M| × rate) = {scale:.4g} {unit}")
+    return CheckResult("skew", a, r, tol, SKEW_REASON, r <= tol, control, s.qpos.shape[0],
+                       extra={"what": "Ṁ − 2C skew-symmetric (|N + Nᵀ|, relative to max |Ṁ|, |2C|, |M| × rate)",
+                              "control_cqdot_difference": same, "step": h},
+                       scale=scale, unit=unit, derivation=derivation)
 
 
 def multisine(rng: np.random.Generator, t: np.ndarray, width: int, amplitude: float,
@@ -132,46 +195,76 @@ def multisine(rng: np.random.Generator, t: np.ndarray, width: int, amplitude: fl
 
 
 def check_power(plant: Plant, seed: int) -> CheckResult:
-    """Power balance along a forced RK4 trajectory (0.5 s, dt = 1e-3 s) with MuJoCo's energy."""
+    """Power balance along a forced RK4 trajectory with MuJoCo's energy (module comments:
+    step, duration and tolerance follow the model's scales)."""
+    sc = checks.probe_scales(plant)
     model = copy.copy(plant.model)
     model.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_ENERGY)
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    model.opt.timestep = 1e-3
+    model.opt.timestep = min(1e-3, POWER_DT_RATE / sc.rate)
     data = mujoco.MjData(model)
     rng = np.random.default_rng(seed)
     t = np.arange(POWER_STEPS) * model.opt.timestep
-    ctrl = multisine(rng, t, model.nu, plant.module.FORCE_SCALE)
-    applied = multisine(rng, t, model.nv, 0.5 * plant.module.FORCE_SCALE)
-    data.qvel[:] = rng.uniform(-1, 1, model.nv)
+    act_dof = np.array([model.jnt_dofadr[model.actuator_trnid[a, 0]] for a in range(model.nu)], dtype=int)
+    ctrl = multisine(rng, t, model.nu, sc.force[act_dof])
+    applied = multisine(rng, t, model.nv, 0.5 * sc.force)
+    data.qvel[:] = rng.uniform(-1, 1, model.nv) * (0.2 * sc.v_half)
     before = engine.warning_counts(data)
-    dEdt = np.empty(POWER_STEPS)
+    D1 = np.empty(POWER_STEPS)
+    D2 = np.empty(POWER_STEPS)
+    Emax = 0.0
     terms = np.empty((POWER_STEPS, 3))  # actuator, applied, damper power [W]
-    h = POWER_STEP
+    h = POWER_STEP_RATE / sc.rate
     for k in range(POWER_STEPS):
         data.ctrl[:] = ctrl[k]
         data.qfrc_applied[:] = applied[k]
         mujoco.mj_forward(model, data)
         q, v, a = data.qpos.copy(), data.qvel.copy(), data.qacc.copy()
         terms[k] = [v @ data.qfrc_actuator, v @ data.qfrc_applied, v @ data.qfrc_damper]
-        E = []
-        for j in (-2, -1, 1, 2):
+        E = {}
+        for j in (-4, -2, -1, 1, 2, 4):
             data.qpos[:] = q + j * h * v
             data.qvel[:] = v + j * h * a
             mujoco.mj_forward(model, data)
-            E.append(data.energy[0] + data.energy[1])
-        dEdt[k] = (E[0] - 8 * E[1] + 8 * E[2] - E[3]) / (12 * h)
+            E[j] = data.energy[0] + data.energy[1]
+            Emax = max(Emax, float(abs(data.energy[0]) + abs(data.energy[1])))
+        D1[k] = (E[-2] - 8 * E[-1] + 8 * E[1] - E[2]) / (12 * h)
+        D2[k] = (E[-4] - 8 * E[-2] + 8 * E[2] - E[4]) / (24 * h)
         data.qpos[:] = q
         data.qvel[:] = v
         mujoco.mj_step(model, data)
     engine.raise_on_warnings(data, before, "the power-balance trajectory")
     P = terms.sum(axis=1)
-    scale = np.abs(terms).max(axis=1)
-    a_err, r_err = _rel((dEdt - P)[:, None], scale[:, None])
+    scale = float(np.abs(terms).max())
+    rounding = 1.5 * ROUNDING_EPS * EPS * Emax / h + 3 * ROUNDING_EPS * EPS * scale
+    truncation = float(np.abs(D2 - D1).max()) / 15
+    threshold = float(POWER_MARGIN * (rounding + truncation))
+    tol = threshold / scale if scale > 0 else math.inf
+    a_err = float(np.abs(D1 - P).max())
+    r_err = a_err / scale if scale > 0 else (0.0 if a_err == 0 else math.inf)
     has_damper = bool(np.any(model.dof_damping > 0))
     drop = 2 if has_damper else 1
     what = "damper" if has_damper else "applied-force (the model has no damper)"
-    ca, cr = _rel((dEdt - (P - terms[:, drop]))[:, None], scale[:, None])
-    control = Control(f"{what} power term dropped", ca, cr, failed=not cr <= POWER_TOLERANCE)
-    return CheckResult("power_balance", a_err, r_err, POWER_TOLERANCE, POWER_REASON,
-                       r_err <= POWER_TOLERANCE, control, POWER_STEPS,
-                       extra={"what": "d(T+V)/dt = q̇ᵀ(actuator + applied + damper), MuJoCo energy"})
+    term_max = float(np.abs(terms[:, drop]).max())
+    if term_max > 0 and scale > 0:
+        frac = checks.CONTROL_MULTIPLE * threshold / term_max
+        ca = float(np.abs(D1 - (P - frac * terms[:, drop])).max())
+        cr = ca / scale
+        desc = (f"{what} power scaled by (1 − {frac:.3g}): changes the balance by "
+                f"{checks.CONTROL_MULTIPLE:g} × the detection threshold")
+        failed = not cr <= tol
+    else:
+        ca = cr = 0.0
+        desc = f"no {what} power along the trajectory: no control"
+        failed = False
+    control = Control(desc, ca, cr, failed=failed)
+    derivation = (f"tolerance {threshold:.2g} W = {POWER_MARGIN:g} × (rounding {rounding:.2g} "
+                  f"[6 eps max|E| ({Emax:.4g} J) / h] + truncation {truncation:.2g} [step doubling]), "
+                  f"h = {h:.3g} s, dt = {model.opt.timestep:.3g} s; relative to the largest power term "
+                  f"{scale:.4g} W")
+    return CheckResult("power_balance", a_err, r_err, tol, POWER_REASON,
+                       r_err <= tol, control, POWER_STEPS,
+                       extra={"what": "d(T+V)/dt = q̇ᵀ(actuator + applied + damper), MuJoCo energy",
+                              "step": h, "timestep": float(model.opt.timestep),
+                              "force_amplitude": sc.force.tolist()},
+                       scale=scale, unit="W", derivation=derivation)
