@@ -43,33 +43,29 @@ def __getattr__(name: str):
 
 
 def sources_sha256(module) -> str:
-    """SHA-256 of the source files a plant's or law's kernels may come from: the module's file,
-    and every ``*.py`` of its top-level package when it is inside one (a kernel may call a
-    helper anywhere in it)."""
-    import hashlib
+    """SHA-256 of the source files a plant's or law's kernels may come from
+    (``plugins.source_set``: the module's file, or every ``*.py`` of its top-level package);
+    the harness's own modules: all of the harness's sources (``_numba_cache``)."""
     import sys
     from pathlib import Path
 
-    if getattr(module, "__name__", "").startswith("el_harness."):
+    from el_harness import plugins
+
+    import types
+
+    name = module.__name__ if isinstance(module, types.ModuleType) else getattr(module, "__module__", "") or ""
+    if name.startswith("el_harness."):
         from el_harness import _numba_cache
 
         return _numba_cache.sources_sha256()  # the harness's own: all of them, hashed once
-    file = getattr(module, "__file__", None)
+    mod = module if isinstance(module, types.ModuleType) else sys.modules.get(name)
+    file = getattr(mod, "__file__", None)
     if file is None:
         raise ValueError(f"{module!r} has no source file")
-    path = Path(file).resolve()
-    top = sys.modules.get(module.__name__.split(".")[0]) if "." in getattr(module, "__name__", "") else None
+    top = sys.modules.get(name.split(".")[0]) if "." in name else mod
     top_file = getattr(top, "__file__", None)
-    if top_file and Path(top_file).name == "__init__.py":
-        folder = Path(top_file).resolve().parent
-        paths = sorted(p for p in folder.rglob("*.py") if "__pycache__" not in p.parts)
-    else:
-        folder, paths = path.parent, [path]
-    h = hashlib.sha256()
-    for p in paths:
-        h.update(p.relative_to(folder).as_posix().encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()
+    top_init = Path(top_file) if top_file and Path(top_file).name == "__init__.py" else None
+    return plugins.files_sha256(*plugins.source_set(Path(file), top_init))
 
 
 def forwarder(target, params: str, args: str | None):

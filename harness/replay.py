@@ -221,6 +221,7 @@ def verify(path) -> dict:
     recorded_versions = recorded_versions if isinstance(recorded_versions, dict) else {}
     diffs = version_differences(recorded_versions)
     builds = version_differences(recorded_versions, HARNESS_KEYS)
+    check_plugins(path, data.metadata.get("plugins"), config)
     sc = scenario.resolve(config, name, from_log=True)
     notes = list(sc.notes)
     with tempfile.TemporaryDirectory() as tmp:
@@ -310,6 +311,41 @@ def verify(path) -> dict:
             "worst_relative_diff": cmp.worst, "compared": cmp.values, "passed": passed, "problems": cmp.problems,
             "notes": notes, "status_logged": run_logged.get("status") if isinstance(run_logged, dict) else None,
             "status_now": result.status, "channels": channels}
+
+
+def check_plugins(path, record, config: dict) -> None:
+    """LogError (one line) unless every plug-in the log ran is found in this environment with
+    the sources the log recorded, checked *before* anything is imported: a log is data, and
+    the code a re-run executes is the user's own, never what came inside the log (its
+    ``plugin/...`` attachments are for reading only).
+
+    A plant or law the scenario names by reference (not a built-in's name) needs a record;
+    one registered from code without a reference must be registered again by the caller.
+    """
+    from el_harness import plugins
+
+    record = record if isinstance(record, dict) else {}
+    named = {"plant": (config.get("model") or {}).get("name"), "law": (config.get("controller") or {}).get("law")}
+    for kind, name in named.items():
+        rec = record.get(kind)
+        if rec is None:
+            if isinstance(name, str) and plugins.is_reference(name):
+                raise LogError(f"{path}: the {kind} {name!r} is a plug-in the log has no plugins record for; "
+                               f"not importing it")
+            continue
+        if not isinstance(rec, dict) or not isinstance(rec.get("reference"), str) or rec["reference"] != name:
+            raise LogError(f"{path}: the plugins record's {kind} does not match the scenario's ({_short(name)})")
+        if not plugins.is_reference(rec["reference"]):
+            continue  # registered from code by name: the caller registers it again
+        found = plugins.locate(rec["reference"])
+        if found is None:
+            raise LogError(f"{path}: the {kind} plug-in {rec['reference']!r} this log ran is not importable here "
+                           f"(install it or put it on PYTHONPATH; the log's plugin/{kind}/ attachments show its source)")
+        now = plugins.files_sha256(*found)
+        if now != rec.get("sources_sha256"):
+            raise LogError(f"{path}: the {kind} plug-in {rec['reference']!r} has changed since the log was written "
+                           f"(sources sha256 {now[:12]}…, the log's {str(rec.get('sources_sha256'))[:12]}…); "
+                           f"not re-running it")
 
 
 def _without(config: dict, dotted: set) -> dict:

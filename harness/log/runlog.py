@@ -178,7 +178,32 @@ class RunLog:
         self.writer.metadata("versions", versions())
         self.writer.attachment("model.xml", "application/xml", true_plant.xml.encode())
         self.writer.attachment("nominal.xml", "application/xml", nominal_plant.xml.encode())
+        self._plugins(scenario, nominal_plant)
         self.path = path
+
+    def _plugins(self, scenario, plant) -> None:
+        """A ``plugins`` record (kind -> name, reference, sources' SHA-256) and each plug-in's
+        source files as attachments ``plugin/<kind>/<path>``: what ``replay --verify`` checks
+        the user's environment against, and what a reader can see. Logs of built-ins have none."""
+        from el_harness import controllers, models, plugins
+
+        module = getattr(plant, "module", None)
+        records = {}
+        if module is not None and (rec := models.plugin_record(module)):
+            records["plant"] = rec
+        if (rec := controllers.plugin_record(scenario.law)):
+            records["law"] = rec
+        if not records:
+            return
+        self.writer.metadata("plugins", records)
+        for kind, rec in records.items():
+            found = plugins.locate(rec["reference"])
+            if found is None:
+                continue  # registered from code without a reference: nothing to attach
+            folder, paths = found
+            for p in paths:
+                self.writer.attachment(f"plugin/{kind}/{p.relative_to(folder).as_posix()}", "text/x-python",
+                                       p.read_bytes())
 
     def _width(self, col: str, sub) -> int:
         s = self.cols[col]

@@ -90,6 +90,8 @@ def group_key(sc: Scenario) -> tuple:
 def mass_scale_of(sc: Scenario) -> np.ndarray:
     """The simulated plant's mass factors, one per ``MASS_SCALE_BODIES`` (validated, ModelError)."""
     module = models.get(sc.model)
+    if not hasattr(module, "MASS_SCALE_BODIES"):
+        return np.ones(0)  # a plant without a per-simulation mass_scale (models/contract.py)
     _, fields = split_variant(sc)
     return np.array(module.mass_scales(fields.get("mass_scale", 1.0)), dtype=float)
 

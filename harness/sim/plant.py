@@ -19,6 +19,7 @@ import numpy as np
 from el_harness import models
 from el_harness.errors import ModelError
 from el_harness.models import base
+from el_harness.models import contract as model_contract
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,9 +66,10 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
     """
     module = models.get(name)
     variant = dict(variant or {})
-    unknown = sorted(set(variant) - set(module.VARIANT_KEYS))
+    keys = tuple(model_contract.option(module, "VARIANT_KEYS"))
+    unknown = sorted(set(variant) - set(keys))
     if unknown:
-        raise ModelError(f"{name}: unknown variant key {unknown[0]!r} (known: {', '.join(module.VARIANT_KEYS)})")
+        raise ModelError(f"{name}: unknown variant key {unknown[0]!r} (known: {', '.join(keys) or 'none'})")
     if xml is not None:
         # Exactly this text, compiled as is (a log's attachment): no PyMJCF round trip.
         try:
@@ -78,6 +80,7 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
             names = {v: k for k, v in INTEGRATORS.items()}
             set_integrator(model, integrator or names[int(model.opt.integrator)],
                            timestep if timestep is not None else model.opt.timestep)
+        base.check_common(model, module.NAME, module.JOINTS, module.ACTUATED)
         return Plant(name=name, module=module, model=model, params=module.params_from_model(model), xml=xml,
                      source="MJCF text (from a log)", variant={})
     if mjcf_path is not None:
@@ -88,6 +91,8 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
     root = variant_root(name, mjcf_path=mjcf_path, variant=variant, timestep=timestep, integrator=integrator)
     xml = root.to_xml_string()
     model = base.compile_root(root)
+    # What the harness relies on in any plant (joints, motors), a plug-in's included.
+    base.check_common(model, module.NAME, module.JOINTS, module.ACTUATED)
     params = module.params_from_model(model)
     if variant:
         source += " with " + ", ".join(f"{k}={v}" for k, v in sorted(variant.items()))
@@ -105,7 +110,7 @@ def variant_root(name: str, *, mjcf_path: str | Path | None = None, variant: dic
     """
     module = models.get(name)
     root = base.load_root(mjcf_path) if mjcf_path is not None else None
-    root = module.build(root=root, **(variant or {}))
+    root = model_contract.build(module, root=root, **(variant or {}))
     if timestep is not None:
         root.option.timestep = timestep
     if integrator is not None:

@@ -29,6 +29,7 @@ import numpy as np
 
 from el_harness import controllers
 from el_harness import models
+from el_harness.models import contract as model_contract
 from el_harness.sim import disturbances
 from el_harness.errors import InputError, InvalidParameter
 
@@ -259,7 +260,7 @@ def load(name_or_path: str, overrides: list[str] | None = None, duration: float 
         apply_override(raw, item)
     if duration is not None:
         raw.setdefault("simulation", {})["duration"] = duration
-    return resolve(raw, name)
+    return resolve(raw, name, base=path.parent)
 
 
 def apply_override(raw: dict, item: str) -> None:
@@ -284,10 +285,12 @@ def apply_override(raw: dict, item: str) -> None:
     table[parts[-1]] = value
 
 
-def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
+def resolve(raw: dict, name: str, *, from_log: bool = False, base: Path | None = None) -> Scenario:
     """Fills defaults, validates every key and value, compiles the arrays.
 
     Args:
+      base: the folder a plug-in's relative ``file.py`` reference is relative to (the
+        scenario file's; default the working folder).
       from_log: ``raw`` is a log's recorded scenario (``config``): keys the schema has since
         removed (``REMOVED_KEYS``, none of which had an effect) are dropped, each with a line in
         ``Scenario.notes``, instead of being unknown keys.
@@ -303,9 +306,10 @@ def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
     # [model]
     model_t = raw.get("model", {})
     if "name" not in model_t:
-        raise InputError("[model] needs name = 'two_link_arm' or 'mass_on_car'")
-    mod = models.get(model_t["name"])
-    _check_keys(model_t, ("name", *MJCF_KEYS, *mod.VARIANT_KEYS), "model.")
+        raise InputError(f"[model] needs name = one of {', '.join(models.known())} or a plug-in")
+    mod = models.get(model_t["name"], base)
+    variant_keys = tuple(model_contract.option(mod, "VARIANT_KEYS"))
+    _check_keys(model_t, ("name", *MJCF_KEYS, *variant_keys), "model.")
     mjcf_path, mjcf_sha256 = _mjcf_file(model_t, from_log)
     variant = {k: v for k, v in model_t.items() if k not in ("name", *MJCF_KEYS)}
     nv = mod.NV
@@ -329,8 +333,9 @@ def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
     ctl = dict(raw.get("controller", {}))
     law_name = ctl.pop("law", None)
     if law_name is None:
-        raise InputError(f"[controller] needs law = one of {', '.join(controllers.LAWS)}")
-    law = controllers.get(law_name)
+        raise InputError(f"[controller] needs law = one of {', '.join(controllers.known())} or a plug-in")
+    law = controllers.get(law_name, base)
+    law_name = controllers.reference(law)
     fields = {f.name: f for f in dataclasses.fields(law.Params)}
     _check_keys(ctl, fields, "controller.")
     kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in ctl.items()}
@@ -357,7 +362,7 @@ def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
         _check_keys(comp, DISTURBANCE_KEYS, f"disturbance.extra[{i}].")
     components = [dist] + [{**DISTURBANCE_KEYS, **c} for c in extra]
     forces = disturbances.compile_forces(components, nv)
-    _check_keys(mismatch, mod.VARIANT_KEYS, "disturbance.mismatch.")
+    _check_keys(mismatch, variant_keys, "disturbance.mismatch.")
     _check_keys(sensor, SENSOR_NOISE_DEFAULTS, "disturbance.sensor_noise.")
     sensor = {**SENSOR_NOISE_DEFAULTS, **sensor}
     noise = disturbances.compile_sensor_noise(sensor["q_std"], sensor["qvel_std"], sensor["bandwidth"],
@@ -411,7 +416,7 @@ def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
 
     config = {
         "meta": meta,
-        "model": {"name": mod.NAME, **({"mjcf": str(mjcf_path), "mjcf_sha256": mjcf_sha256} if mjcf_path else {}),
+        "model": {"name": models.reference(mod), **({"mjcf": str(mjcf_path), "mjcf_sha256": mjcf_sha256} if mjcf_path else {}),
                   **variant},
         "initial": {"qpos": qpos0.tolist(), "qvel": qvel0.tolist()},
         "reference": {"kind": "sinusoid", **{k: reference[:, j].tolist() for j, k in
@@ -422,7 +427,7 @@ def resolve(raw: dict, name: str, *, from_log: bool = False) -> Scenario:
         "simulation": {**sim, "control_period": period},
         "logging": log,
     }
-    return Scenario(name=name, config=config, model=mod.NAME, variant=variant, mismatch=mismatch,
+    return Scenario(name=name, config=config, model=models.reference(mod), variant=variant, mismatch=mismatch,
                     law=law, law_params=law_params, reference=reference, forces=forces, noise=noise,
                     u_max=u_max, qpos0=qpos0, qvel0=qvel0, duration=duration, timestep=timestep,
                     control_period=period, integrator=sim["integrator"], method=sim["method"],

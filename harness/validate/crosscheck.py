@@ -159,7 +159,7 @@ def sized_perturbation(plant: Plant, s: EngineSamples, pname: str, quantity: str
     if probes is not None and key in probes:
         new, terms = probes[key]
     else:
-        new = plant.params.replace(**{pname: value + step})
+        new = dataclasses.replace(plant.params, **{pname: value + step})
         terms = analytic_terms(plant, new, s, only=quantity)
         if probes is not None:
             probes[key] = (new, terms)
@@ -170,7 +170,7 @@ def sized_perturbation(plant: Plant, s: EngineSamples, pname: str, quantity: str
         if abs(change / target - 1.0) <= 0.05:
             break
         step = (getattr(new, pname) - value) * target / change
-        new = plant.params.replace(**{pname: value + step})
+        new = dataclasses.replace(plant.params, **{pname: value + step})
         terms = analytic_terms(plant, new, s, only=quantity)
     else:
         change = float(np.abs(terms[quantity] - base).max())
