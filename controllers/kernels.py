@@ -43,8 +43,8 @@ def uses_dynamics(law):
     return _uses_dynamics(law)
 
 
-# The stubs numba resolves per tag type (overloads compiled on their own: _tags.forwarder says
-# why); Python never calls them.
+# The stubs numba resolves per tag type (overloads compiled on their own and inlined by LLVM:
+# _tags.forwarder says why); Python never calls them.
 def _time(law, par, ny, t):
     raise NotImplementedError
 
@@ -57,16 +57,16 @@ def _uses_dynamics(law):
     raise NotImplementedError
 
 
-@overload(_time, inline="never")
+@overload(_time, inline="never", jit_options={"forceinline": True})
 def _law_time(law, par, ny, t):
     return _tags.forwarder(_law(law).time_terms, "law, par, ny, t", "par, ny, t")
 
 
-@overload(_given_time, inline="never")
+@overload(_given_time, inline="never", jit_options={"forceinline": True})
 def _law_given_time(law, par, tt, x, ref, nom, z, out):
     return _tags.forwarder(_law(law).kernel, "law, par, tt, x, ref, nom, z, out", "par, tt, x, ref, nom, z, out")
 
 
-@overload(_uses_dynamics, inline="never")
+@overload(_uses_dynamics, inline="never", jit_options={"forceinline": True})
 def _law_uses_dynamics(law):
     return _tags.forwarder(bool(contract.option(_law(law), "USES_DYNAMICS")), "law", None)

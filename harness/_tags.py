@@ -73,12 +73,12 @@ def forwarder(target, params: str, args: str | None):
     ``return target``, a constant), with ``target`` (a plant's or law's compiled kernel) a
     global of the new function rather than a closure variable.
 
-    The dispatch's overloads are compiled as functions of their own (inline="never"), with
-    the kernel inlined into them: numba's IR-level inlining of an overload into the loop, with
-    the kernel inlined into that, lost a kernel's last write before its final return (the
-    nfctsm kernel's ż of θ̂ came out 0; tests/test_dispatch.py checks every law). Called on
-    the loops' borrowed views (``el_harness.sim.views``) the call costs a few tens of ns
-    (``bench/dispatch_bench.py``).
+    The dispatch's overloads are compiled as functions of their own (inline="never") and
+    inlined by LLVM (forceinline), with the kernel inlined into them: numba's IR-level
+    inlining of an overload into the loop, with the kernel inlined into that, lost a kernel's
+    last write before its final return (the nfctsm kernel's ż of θ̂ came out 0;
+    tests/test_dispatch.py checks every law), and a real call cost a few tens of ns per
+    control evaluation on the loops' borrowed views (``bench/dispatch_bench.py``).
     """
     namespace = {"target": target}
     body = "target" if args is None else f"target({args})"

@@ -38,6 +38,29 @@ Optional (default):
 
 from __future__ import annotations
 
+from typing import Any, Protocol
+
+class Plant(Protocol):
+    """The attributes a plant provides (see the module docstring for each)."""
+
+    NAME: str
+    XML_PATH: Any
+    JOINTS: tuple
+    ACTUATED: tuple
+    NV: int
+    QPOS0: tuple
+    QVEL0: tuple
+    REFERENCE: dict
+    Params: type
+    output_kernel: Any
+    dynamics_kernel: Any
+
+    def params_from_model(self, model) -> Any: ...
+    def terms(self, q, qvel, params) -> tuple: ...
+    def M(self, q, params) -> Any: ...
+    def C(self, q, qvel, params) -> Any: ...
+
+
 REQUIRED = ("NAME", "XML_PATH", "JOINTS", "ACTUATED", "NV", "QPOS0", "QVEL0", "REFERENCE", "Params",
             "params_from_model", "output_kernel", "dynamics_kernel", "terms", "M", "C")
 COMPILED = ("output_kernel", "dynamics_kernel")

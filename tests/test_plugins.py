@@ -277,3 +277,21 @@ def test_a_plugin_that_breaks_the_contract_is_one_line(project):
     proc = harness(project, "run", "scenario.toml", "--set", 'controller.law="broken.py"')
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
     assert "lacks Params" in proc.stderr
+
+
+def test_an_installed_entry_point_is_found_by_its_name(project, tmp_path):
+    """A package that declares [project.entry-points."el_harness.laws"] (here its installed
+    metadata, written by hand) is found by name, recorded by its reference."""
+    site = tmp_path / "site"
+    (site / "eplaw-0.1.dist-info").mkdir(parents=True)
+    (site / "eplaw-0.1.dist-info" / "METADATA").write_text("Metadata-Version: 2.1\nName: eplaw\nVersion: 0.1\n")
+    (site / "eplaw-0.1.dist-info" / "entry_points.txt").write_text("[el_harness.laws]\nmy-ep-law = ep_law\n")
+    (site / "ep_law.py").write_text(textwrap.dedent(LAW_PY).replace('NAME = "pd-feedforward"', 'NAME = "my-ep-law"'))
+    script = ("from el_harness import controllers\n"
+              "law = controllers.get('my-ep-law')\n"
+              "print(law.NAME, controllers.reference(law), 'my-ep-law' in controllers.known())\n")
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, env=env,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.split() == ["my-ep-law", "ep_law", "True"]

@@ -68,13 +68,13 @@ def _dynamics(plant, par, q, qvel, M, c, g, p):
     raise NotImplementedError
 
 
-@overload(_output, inline="never")
+@overload(_output, inline="never", jit_options={"forceinline": True})
 def _plant_output(plant, par, q, qvel, y, ydot, f, binv):
     return _tags.forwarder(_plant(plant).output_kernel, "plant, par, q, qvel, y, ydot, f, binv",
                            "par, q, qvel, y, ydot, f, binv")
 
 
-@overload(_dynamics, inline="never")
+@overload(_dynamics, inline="never", jit_options={"forceinline": True})
 def _plant_dynamics(plant, par, q, qvel, M, c, g, p):
     return _tags.forwarder(_plant(plant).dynamics_kernel, "plant, par, q, qvel, M, c, g, p", "par, q, qvel, M, c, g, p")
 
