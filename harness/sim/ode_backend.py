@@ -14,6 +14,7 @@ a run stops exactly where the gain denominator reaches zero or |u| passes the gu
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -44,6 +45,8 @@ def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_ap
     yd = np.empty(ny)
     yd1 = np.empty(ny)
     yd2 = np.empty(ny)
+    # The controller's nominal terms: allocated here, as passing a bundle of scratch arrays in
+    # cost more per call (each array is unboxed at every evaluation from Python).
     nom = Nominal(np.full((nv, nv), np.nan), np.full(nv, np.nan), np.full(nv, np.nan), np.full(nv, np.nan),
                   act, np.empty(ny), np.empty((u.shape[0], ny)))
     zdot = np.empty(z.shape[0])
@@ -90,3 +93,30 @@ def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_ap
     for j in range(z.shape[0]):
         dX[2 * nv + j] = zdot[j]
     return margin
+
+
+def bind(kind: int, fixed: tuple, u: np.ndarray, sg: np.ndarray, n: int):
+    """``rhs`` with one run's fixed arguments, as ``call(t, X, dX) -> margin``.
+
+    Calls the compiled entry point for those arguments' types directly: numba's per-call type
+    resolution would type the plant's and the law's tags (named tuples, outside its C fast
+    path) at every evaluation, 0.5 µs each, and the solver evaluates the right-hand side from
+    Python tens of thousands of times per run. ``X`` and ``dX`` must be what the signature
+    says, float64, 1-D, C-contiguous (``call`` makes ``X`` so; ``dX`` is the caller's).
+    """
+    entry = entry_point(rhs, (kind, 0.0, np.zeros(n), np.zeros(n), *fixed, u, sg))
+
+    def call(t, X, dX):
+        return entry(kind, float(t), np.ascontiguousarray(X, dtype=np.float64), dX, *fixed, u, sg)
+
+    return call
+
+
+def entry_point(fn, args: tuple):
+    """The compiled entry point of the numba function ``fn`` for the types of ``args`` (compiled
+    or loaded from the cache first): a call that skips numba's type resolution, for a function
+    called from Python many times with arguments of the same types (see ``bind``)."""
+    sig = tuple(numba.typeof(a) for a in args)
+    if sig not in fn.overloads:
+        fn.compile(sig)
+    return fn.overloads[sig].entry_point

@@ -384,17 +384,18 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
 
     warn0 = engine.warning_counts(data)
     nfev = [0]
+    rhs = ob.bind(kind, fixed, u, sg, 2 * nv + z0.shape[0])
 
     def fun(t, X):
-        dX = np.empty_like(X)
-        ob.rhs(kind, t, X, dX, *fixed, u, sg)
+        dX = np.empty(X.shape[0])
+        rhs(t, X, dX)
         nfev[0] += 1
         return dX
 
     def margins(t, X):
         """(law margin, guard margin) at an accepted state; both > 0 inside."""
-        dX = np.empty_like(X)
-        m = ob.rhs(kind, t, X, dX, *fixed, u, sg)
+        dX = np.empty(X.shape[0])
+        m = rhs(t, X, dX)
         return m, (sc.u_guard - np.abs(u).max()) if m > 0 else 1.0
 
     solvers = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA, "RK45": RK45, "DOP853": DOP853}
@@ -495,12 +496,16 @@ def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev,
     yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny)
     y, ydot, f, binv = np.empty(ny), np.empty(ny), np.empty(ny), np.empty((nu, ny))
     r = 0
+    rhs = ob.bind(kind, fixed, u, sg, xs.shape[1])
+    output = ob.entry_point(cl.plant_output, (sc.plant_tag, fixed[10], xs[0, :nv].copy(), xs[0, nv:2 * nv].copy(),
+                                              y, ydot, f, binv))
     for k in range(ts.size):
         tk, x = ts[k], xs[k]
-        margin = ob.rhs(kind, tk, x, dX, *fixed, u, sg)
+        margin = rhs(tk, x, dX)
         cl.reference_eval(sc.reference, tk, yd, yd1, yd2)
         # The true output of the simulated plant (the law saw the measured one).
-        cl.plant_output(sc.plant_tag, fixed[10], x[:nv], x[nv:2 * nv], y, ydot, f, binv)
+        output(sc.plant_tag, fixed[10], np.ascontiguousarray(x[:nv]), np.ascontiguousarray(x[nv:2 * nv]),
+               y, ydot, f, binv)
         band = sg[-1]
         e = y - yd
         if margin > 0:
