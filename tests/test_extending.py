@@ -35,7 +35,7 @@ def test_every_command_of_the_guide_runs(workdir):
     env = {**os.environ, "PATH": f"{workdir / 'bin'}{os.pathsep}{os.environ['PATH']}"}
     for line in SH:  # in order: the last verifies a log the first wrote
         proc = subprocess.run(["bash", "-c", line], cwd=workdir, capture_output=True, text=True, env=env, timeout=600)
-        assert proc.returncode == 0, (line, proc.stdout[-2000:], proc.stderr[-2000:])
+        assert proc.returncode == 0, f"{line}\n--- stdout\n{proc.stdout[-3000:]}\n--- stderr\n{proc.stderr[-6000:]}"
 
 
 def test_every_code_block_of_the_guide_runs(workdir):

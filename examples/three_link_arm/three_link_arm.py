@@ -113,7 +113,20 @@ def output_kernel(par, q, qvel, y, ydot, f, binv):
     g = np.empty(3)
     p = np.empty(3)
     dynamics_kernel(par, q, qvel, binv, c, g, p)  # binv = M: u = M τ realises ÿ = f + τ
-    f[:] = np.linalg.solve(binv, p - c - g)
+    # f = M⁻¹ (p − c − g) by the adjugate (M is 3 × 3, symmetric positive definite): no LAPACK
+    # call inside the control loop, whose error would be a traceback from compiled code.
+    M = binv
+    r0, r1, r2 = p[0] - c[0] - g[0], p[1] - c[1] - g[1], p[2] - c[2] - g[2]
+    a00 = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
+    a01 = M[0, 2] * M[2, 1] - M[0, 1] * M[2, 2]
+    a02 = M[0, 1] * M[1, 2] - M[0, 2] * M[1, 1]
+    a11 = M[0, 0] * M[2, 2] - M[0, 2] * M[2, 0]
+    a12 = M[0, 2] * M[1, 0] - M[0, 0] * M[1, 2]
+    a22 = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
+    det = M[0, 0] * a00 + M[0, 1] * (M[1, 2] * M[2, 0] - M[1, 0] * M[2, 2]) + M[0, 2] * (M[1, 0] * M[2, 1] - M[1, 1] * M[2, 0])
+    f[0] = (a00 * r0 + a01 * r1 + a02 * r2) / det
+    f[1] = (a01 * r0 + a11 * r1 + a12 * r2) / det
+    f[2] = (a02 * r0 + a12 * r1 + a22 * r2) / det
     for j in range(3):
         y[j] = q[j]
         ydot[j] = qvel[j]
