@@ -157,12 +157,18 @@ def borrow_nominal(nom):
                    borrow(nom.binv))
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def new_nominal(act, ny):
+    """A ``Nominal`` bundle of scratch arrays around the actuation map ``act`` (nv, nu): M, c,
+    g, p NaN until a law that uses them has them evaluated (controllers/contract.py)."""
+    nv, nu = act.shape[0], act.shape[1]
+    return Nominal(np.full((nv, nv), np.nan), np.full(nv, np.nan), np.full(nv, np.nan), np.full(nv, np.nan),
+                   act, np.empty(ny), np.empty((nu, ny)))
+
+
 def nominal_scratch(nv: int, nu: int, ny: int, act: np.ndarray) -> Nominal:
-    """A ``Nominal`` bundle of scratch arrays for one simulation: M, c, g, p NaN until a law
-    that uses them has them evaluated; B the plant's actuation map (copied)."""
-    nan = np.full
-    return Nominal(nan((nv, nv), np.nan), nan(nv, np.nan), nan(nv, np.nan), nan(nv, np.nan),
-                   np.ascontiguousarray(act, dtype=float).copy(), np.empty(ny), np.empty((nu, ny)))
+    """``new_nominal`` from Python, with a copy of ``act`` (nv, nu)."""
+    return new_nominal(np.ascontiguousarray(act, dtype=float).reshape(nv, nu).copy(), ny)
 
 
 @njit(cache=True, inline="always", error_model="numpy")

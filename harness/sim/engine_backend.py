@@ -18,7 +18,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from el_harness.controllers.contract import Nominal
 from el_harness.sim import capi
 from el_harness.sim import closedloop as cl
 from el_harness.sim.views import borrow
@@ -134,8 +133,7 @@ def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_app
     yd = np.empty(ny)
     yd1 = np.empty(ny)
     yd2 = np.empty(ny)
-    nom = Nominal(np.full((nv, nv), np.nan), np.full(nv, np.nan), np.full(nv, np.nan), np.full(nv, np.nan),
-                  act.copy(), np.empty(ny), np.empty((u.shape[0], ny)))
+    nom = cl.new_nominal(act.copy(), ny)
     zdot = np.empty(nz)
     sg = np.empty(nsig)
     dist = np.empty(nv)

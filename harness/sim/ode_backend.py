@@ -18,7 +18,6 @@ import numba
 import numpy as np
 from numba import njit
 
-from el_harness.controllers.contract import Nominal
 from el_harness.sim import capi
 from el_harness.sim import closedloop as cl
 
@@ -47,8 +46,7 @@ def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_ap
     yd2 = np.empty(ny)
     # The controller's nominal terms: allocated here, as passing a bundle of scratch arrays in
     # cost more per call (each array is unboxed at every evaluation from Python).
-    nom = Nominal(np.full((nv, nv), np.nan), np.full(nv, np.nan), np.full(nv, np.nan), np.full(nv, np.nan),
-                  act, np.empty(ny), np.empty((u.shape[0], ny)))
+    nom = cl.new_nominal(act, ny)
     zdot = np.empty(z.shape[0])
     margin = cl.controller_eval(plant, mpar, law, lpar, ref, noise, u_max, t, q, qvel, z,
                                 meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg)
