@@ -42,41 +42,42 @@ from numba import njit
 
 from el_harness.controllers.kernels import law_time
 from el_harness.sim import batch_backend, capi, closedloop as cl, runner, scenario
-from el_harness.sim.views import borrow, row
+from el_harness.controllers.contract import LawOut
+from el_harness.sim import bundles
+from el_harness.sim.bundles import Work
+from el_harness.sim.views import borrow, borrow_all, row
 
 
 @njit(cache=True, error_model="numpy")
-def _controller_only(nstep, h, K, plant, mpar, law, lpar, ref, noise, u_max, qpos, qvel, z, u, u_prev,
-                     per, glob, rho_T, t_final, work, nom):
+def _controller_only(nstep, h, K, ctl, qpos, qvel, state, rho_T, t_final, w, e):
     """The law's arithmetic per simulation at every control step (step % K == 0), without the engine.
 
     Every array is a borrowed view (``el_harness.sim.views``), as in ``batch_backend.pre_step``, so
-    this times the arithmetic, not numba's reference counting; ``work`` is the caller's scratch.
+    this times the arithmetic, not numba's reference counting; ``w`` (``bundles.Work``) and ``e``
+    are the caller's scratch; ``state`` a ``bundles.State`` with a row per simulation.
     """
     nsim = qpos.shape[0]
-    ny = ref.shape[0]
+    ny = ctl.ref.shape[0]
+    ctl, state, w, e = borrow_all(ctl), borrow_all(state), borrow_all(w), borrow(e)
+    z, u = state.z, state.u
     nz = z.shape[1]
-    mpar, lpar, ref, noise, u_max = borrow(mpar), borrow(lpar), borrow(ref), borrow(noise), borrow(u_max)
-    meas, y, ydot, yd, yd1, yd2, f, e = (borrow(work[0]), borrow(work[1]), borrow(work[2]), borrow(work[3]),
-                                         borrow(work[4]), borrow(work[5]), borrow(work[6]), borrow(work[7]))
-    zdot, sg, nom = borrow(work[9]), borrow(work[10]), cl.borrow_nominal(nom)
     acc = 0.0
     for k in range(0, nstep, K):
         t = k * h
         # One reference and one set of the law's terms of t alone per step, as the batch pass
         # evaluates them for simulations sharing their parameters.
-        cl.reference_eval(ref, t, yd, yd1, yd2)
-        tt = law_time(law, lpar, ny, t)
+        cl.reference_eval(ctl.ref, t, w.ref.yd, w.ref.yd1, w.ref.yd2)
+        tt = law_time(ctl.law, ctl.lpar, ny, t)
         for s in range(nsim):
             u_s = row(u, s)
-            m = cl.controller_given_time(plant, mpar, law, lpar, tt, noise, u_max, t, row(qpos, s),
-                                         row(qvel, s), row(z, s), meas, y, ydot, yd, yd1, yd2, nom, u_s, zdot, sg)
+            ws = Work(w.meas, w.y, w.ydot, w.ref, w.nom, LawOut(u_s, w.out.zdot, w.out.sg))
+            m = cl.controller_given_time(ctl, tt, t, row(qpos, s), row(qvel, s), row(z, s), ws)
             for i in range(ny):
-                e[i] = y[i] - yd[i]
-            cl.metrics_update(row(per, s), row(glob, s), t, K * h, e, sg[sg.shape[0] - 1], rho_T, u_s, row(u_prev, s),
-                              t_final)
+                e[i] = w.y[i] - w.ref.yd[i]
+            cl.metrics_update(row(state.per, s), row(state.glob, s), t, K * h, e, cl.band_of(ctl.law, w.out.sg),
+                              rho_T, u_s, row(state.u_prev, s), t_final)
             for j in range(nz):
-                z[s, j] += K * h * zdot[j]
+                z[s, j] += K * h * w.out.zdot[j]
             acc += m
     return acc
 
@@ -164,18 +165,16 @@ def main():
         glob = np.stack([cl.new_metrics(ny)[1] for _ in range(args.nsim)])
         z = np.zeros((args.nsim, base.law.state_size(ny)))
         u, u_prev = np.zeros((args.nsim, model.nu)), np.zeros((args.nsim, model.nu))
-        fixed = (base.plant_tag, nominal.params.as_array(), base.law_tag, base.law_params.as_array(ny),
-                 base.reference, base.noise, base.u_max)
+        ctl = runner.controller_of(base, nominal)
         nsig = sum(base.law.signals(ny).values())
-        work = (np.empty(2 * model.nv), *(np.empty(ny) for _ in range(7)), np.empty((model.nu, ny)),
-                np.empty(z.shape[1]), np.empty(nsig))
-        nom = cl.nominal_scratch(model.nv, model.nu, ny, runner.actuation(nominal))
+        w = cl.work_scratch(runner.actuation(nominal), ny, z.shape[1], nsig)
+        e = np.empty(ny)
         K = base.steps_per_control
-        _controller_only(2, base.timestep, K, *fixed, qpos[:2], qvel[:2], z[:2].copy(), u[:2].copy(),
-                         u_prev[:2].copy(), per[:2].copy(), glob[:2].copy(), 0.01, 1.0, work, nom)
+        warm = bundles.State(z[:2].copy(), u[:2].copy(), u_prev[:2].copy(), per[:2].copy(), glob[:2].copy())
+        _controller_only(2, base.timestep, K, ctl, qpos[:2], qvel[:2], warm, 0.01, 1.0, w, e)
         t0 = time.perf_counter()
-        _controller_only(args.steps, base.timestep, K, *fixed, qpos, qvel, z, u, u_prev, per, glob,
-                         float(base.law_params.rho_T), 0.9 * duration, work, nom)
+        _controller_only(args.steps, base.timestep, K, ctl, qpos, qvel, bundles.State(z, u, u_prev, per, glob),
+                         base.rho_T, 0.9 * duration, w, e)
         best_ctrl = min(best_ctrl, time.perf_counter() - t0)
 
     n = args.nsim * args.steps

@@ -22,7 +22,7 @@ from el_harness.controllers import kernels
 from el_harness.controllers.contract import LawOut, Measured, Reference
 from el_harness.sim import closedloop as cl
 from el_harness.sim import scenario
-from el_harness.sim.views import borrow
+from el_harness.sim.views import borrow, borrow_all
 
 SCENARIOS = {"nfctsm": "arm-nfctsm", "funnel-blr2018": "arm-funnel-blr2018", "funnel-bir2021": "arm-funnel-bir2021",
              "funnel-hackl2013": "arm-funnel-hackl2013", "computed-torque": "arm-computed-torque"}
@@ -32,24 +32,23 @@ def _loops(law):
     kernel, time_terms = law.kernel, law.time_terms
 
     @njit
-    def dispatched(n, tag, par, y, ydot, yd, yd1, yd2, nom, z, u, zdot, sg):
-        par, y, ydot, yd, yd1, yd2 = borrow(par), borrow(y), borrow(ydot), borrow(yd), borrow(yd1), borrow(yd2)
-        z, u, zdot, sg, nom = borrow(z), borrow(u), borrow(zdot), borrow(sg), cl.borrow_nominal(nom)
+    def dispatched(n, tag, par, x, ref, nom, z, out):
+        par, x, ref, nom, z, out = borrow(par), borrow_all(x), borrow_all(ref), borrow_all(nom), borrow(z), \
+            borrow_all(out)
         acc = 0.0
         for i in range(n):
-            tt = kernels.law_time(tag, par, y.shape[0], i * 1e-6)
-            acc += kernels.law_given_time(tag, par, tt, Measured(y, ydot, y, ydot), Reference(yd, yd1, yd2), nom, z,
-                                          LawOut(u, zdot, sg))
+            tt = kernels.law_time(tag, par, x.y.shape[0], i * 1e-6)
+            acc += kernels.law_given_time(tag, par, tt, x, ref, nom, z, out)
         return acc
 
     @njit
-    def direct(n, tag, par, y, ydot, yd, yd1, yd2, nom, z, u, zdot, sg):
-        par, y, ydot, yd, yd1, yd2 = borrow(par), borrow(y), borrow(ydot), borrow(yd), borrow(yd1), borrow(yd2)
-        z, u, zdot, sg, nom = borrow(z), borrow(u), borrow(zdot), borrow(sg), cl.borrow_nominal(nom)
+    def direct(n, tag, par, x, ref, nom, z, out):
+        par, x, ref, nom, z, out = borrow(par), borrow_all(x), borrow_all(ref), borrow_all(nom), borrow(z), \
+            borrow_all(out)
         acc = 0.0
         for i in range(n):
-            tt = time_terms(par, y.shape[0], i * 1e-6)
-            acc += kernel(par, tt, Measured(y, ydot, y, ydot), Reference(yd, yd1, yd2), nom, z, LawOut(u, zdot, sg))
+            tt = time_terms(par, x.y.shape[0], i * 1e-6)
+            acc += kernel(par, tt, x, ref, nom, z, out)
         return acc
 
     return dispatched, direct
@@ -67,8 +66,8 @@ def main():
     y, ydot, yd, yd1, yd2, f = (rng.normal(scale=0.1, size=ny) for _ in range(6))
     nom = cl.nominal_scratch(ny, ny, ny, np.eye(ny))._replace(f=f, binv=np.eye(ny))
     z = np.asarray(law.initial_state(ny), dtype=float)
-    work = (sc.law_tag, sc.law_params.as_array(ny), y, ydot, yd, yd1, yd2, nom, z, np.zeros(ny), np.zeros(z.shape[0]),
-            np.zeros(sum(law.signals(ny).values())))
+    work = (sc.law_tag, sc.law_params.as_array(ny), Measured(y, ydot, y, ydot), Reference(yd, yd1, yd2), nom, z,
+            LawOut(np.zeros(ny), np.zeros(z.shape[0]), np.zeros(sum(law.signals(ny).values()))))
     dispatched, direct = _loops(law)
     assert dispatched(3, *work) == direct(3, *work)  # same law, same bits
     best = {}

@@ -6,13 +6,16 @@ reference, see docs/extending.md). Required:
 
 - ``NAME`` (str): the name scenarios use (``[controller] law = NAME``).
 - ``Params``: a frozen dataclass of the law's parameters, validated at construction
-  (``InvalidParameter`` naming the field); every law carries the audit band ρ(t)
-  (``controllers.band.BandParams``: ``rho0``, ``rho_T``, ``kappa``, ``Tf``) and
-  ``Params.as_array(ny)`` packs the parameters into one float array for the kernel.
+  (``InvalidParameter`` naming the field); ``Params.as_array(ny)`` packs the parameters
+  into one float array for the kernel. A law with a performance band ρ(t) carries its
+  parameters (``controllers.band.BandParams``: ``rho0``, ``rho_T``, ``kappa``, ``Tf``).
 - ``state_size(ny) -> int``, ``initial_state(ny) -> ndarray``, ``state_names(ny) ->
   {name: width}``: the law's own state z (``controllers.base.no_state_*`` for none).
 - ``signals(ny) -> {name: width}``: the internal signals the kernel writes into ``out.sg``,
-  in order; the last is ``band`` (width 1), the band the law is audited against at t.
+  in order. A law audited against a performance band ends them with ``band`` (width 1), the
+  band ρ(t) at t, and its ``Params`` has ``rho_T``; a law without one (e.g. PD) has no
+  ``band`` signal, and its runs report no band metrics (absent, not zero: no violations,
+  margins or settling time into ρ_T) and log no ρ or margin.
 - ``time_params(ny) -> (start, stop)``: the slice of ``as_array`` that ``time_terms`` reads.
 - ``time_terms(par, ny, t) -> (a, b, c)``: numba-compiled; what the kernel needs of t alone
   (ρ(t), ψ(t), ...), evaluated once per time for runs that share those parameters.
@@ -87,7 +90,7 @@ class LawOut(NamedTuple):
     zdot: np.ndarray
     """(nz,) the derivative of the law's state."""
     sg: np.ndarray
-    """The signals, ``signals(ny)`` widths in order; the last is the band."""
+    """The signals, ``signals(ny)`` widths in order (the last is the band, if the law has one)."""
 
 
 @runtime_checkable
@@ -117,7 +120,16 @@ def missing(law) -> list[str]:
     for n in ("time_terms", "kernel"):
         if hasattr(law, n) and not hasattr(getattr(law, n), "py_func"):
             gone.append(f"{n} (must be numba-compiled: @numba.njit)")
+    if hasattr(law, "signals") and callable(law.signals):
+        sig = law.signals(1)
+        if "band" in sig and (list(sig)[-1] != "band" or sig["band"] != 1):
+            gone.append("signals: a 'band' signal must come last, of width 1")
     return gone
+
+
+def has_band(law) -> bool:
+    """Whether the law reports a performance band (a ``band`` signal, which must come last)."""
+    return "band" in law.signals(1)
 
 
 def option(law, name: str):

@@ -43,6 +43,13 @@ def uses_dynamics(law):
     return _uses_dynamics(law)
 
 
+@njit(cache=True, inline="always")
+def has_band(law):
+    """Whether ``law`` reports a performance band (its last signal, ``band``; a compile-time
+    constant, ``contract.has_band``)."""
+    return _has_band(law)
+
+
 # The stubs numba resolves per tag type (overloads compiled on their own and inlined by LLVM:
 # _tags.forwarder says why); Python never calls them.
 def _time(law, par, ny, t):
@@ -54,6 +61,10 @@ def _given_time(law, par, tt, x, ref, nom, z, out):
 
 
 def _uses_dynamics(law):
+    raise NotImplementedError
+
+
+def _has_band(law):
     raise NotImplementedError
 
 
@@ -70,3 +81,8 @@ def _law_given_time(law, par, tt, x, ref, nom, z, out):
 @overload(_uses_dynamics, inline="never", jit_options={"forceinline": True})
 def _law_uses_dynamics(law):
     return _tags.forwarder(bool(contract.option(_law(law), "USES_DYNAMICS")), "law", None)
+
+
+@overload(_has_band, inline="never", jit_options={"forceinline": True})
+def _law_has_band(law):
+    return _tags.forwarder(contract.has_band(_law(law)), "law", None)

@@ -5,7 +5,8 @@
 
 for a fully actuated plant whose output is its configuration (y = q). It reads the nominal
 model's G (``USES_DYNAMICS``), which a law built on the output map (f, B⁻¹) alone cannot
-express. Never singular: the margin is 1. Its band is the audit band ρ(t) every law carries.
+express. Never singular: the margin is 1. It prescribes no performance band (no ``band``
+signal), so its runs report no band metrics.
 """
 
 from __future__ import annotations
@@ -15,16 +16,14 @@ import dataclasses
 import numpy as np
 from numba import njit
 
-from el_harness.controllers.band import BandParams
 from el_harness.controllers.base import no_initial_state, no_state_names, no_state_size, per_output, positive
-from el_harness.controllers.performance import rho
 
 NAME = "pd-gravity"
 USES_DYNAMICS = True
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
-class Params(BandParams):
+class Params:
     kp: float | tuple = 30.0
     """Proportional gain K_p [N m/rad], > 0."""
     kd: float | tuple = 5.0
@@ -33,28 +32,25 @@ class Params(BandParams):
     def __post_init__(self):
         positive("kp", self.kp, per_output=True)
         positive("kd", self.kd, per_output=True)
-        self._check_band()
 
     def as_array(self, ny: int) -> np.ndarray:
-        return np.concatenate([per_output(self.kp, ny, "kp"), per_output(self.kd, ny, "kd"),
-                               np.array(self.band_array(), dtype=float)])
+        return np.concatenate([per_output(self.kp, ny, "kp"), per_output(self.kd, ny, "kd")])
 
 
 state_size, initial_state, state_names = no_state_size, no_initial_state, no_state_names
 
 
 def signals(ny: int) -> dict[str, int]:
-    return {"tau": ny, "band": 1}
+    return {"tau": ny}
 
 
 def time_params(ny: int) -> tuple[int, int]:
-    return 2 * ny, 2 * ny + 4
+    return 2 * ny, 2 * ny  # nothing of t alone
 
 
 @njit(cache=True, error_model="numpy")
 def time_terms(par, ny, t):
-    r, _ = rho(par[2 * ny], par[2 * ny + 1], par[2 * ny + 2], par[2 * ny + 3], t)
-    return r, 0.0, 0.0
+    return 0.0, 0.0, 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -68,5 +64,4 @@ def kernel(par, tt, x, ref, nom, z, out):
         for j in range(ny):
             acc += nom.B[j, a] * out.sg[j]
         out.u[a] = acc
-    out.sg[ny] = tt[0]
     return 1.0

@@ -376,19 +376,23 @@ def cmd_run(args) -> int:
 
 def _format_run(r) -> str:
     m = r.metrics
-    c = m["constraint"]
     lines = [f"{r.scenario} on {r.backend}: {r.status} at t = {r.t_end:.6g} s" + (f" ({r.message})" if r.message else ""),
              *(f"  note: {n}" for n in r.notes),
              f"  max |e|            {', '.join(f'{x:.3e}' for x in m['max_abs_error'])}",
-             f"  final |e| (10 %)   {', '.join(f'{x:.3e}' for x in m['final_abs_error'])}",
-             f"  band violations    {c['violations']} (time {', '.join(f'{x:.3g}' for x in c['violation_time'])} s, "
-             f"first {c['first_violation']}), min margin {', '.join(f'{x:.3e}' for x in c['min_margin'])}",
-             f"  settling time      {', '.join('not settled' if x is None else f'{x:.4g} s' for x in m['settling_time'])}",
-             f"  peak |u|           {m['peak_abs_u']:.4g}",
-             f"  control energy     {m['control_energy']:.4g}",
-             f"  total variation u  {m['total_variation_u']:.4g}",
-             f"  wall time          {m['wall_time']:.3g} s ({m['steps_per_second']:.4g} {m['steps_kind']}/s)",
-             f"  final state        {r.final_state}"]
+             f"  final |e| (10 %)   {', '.join(f'{x:.3e}' for x in m['final_abs_error'])}"]
+    if "constraint" in m:
+        c = m["constraint"]
+        lines += [f"  band violations    {c['violations']} (time {', '.join(f'{x:.3g}' for x in c['violation_time'])} s, "
+                  f"first {c['first_violation']}), min margin {', '.join(f'{x:.3e}' for x in c['min_margin'])}",
+                  f"  settling time      "
+                  f"{', '.join('not settled' if x is None else f'{x:.4g} s' for x in m['settling_time'])}"]
+    else:
+        lines.append("  band               none (the law has no performance band: no band metrics)")
+    lines += [f"  peak |u|           {m['peak_abs_u']:.4g}",
+              f"  control energy     {m['control_energy']:.4g}",
+              f"  total variation u  {m['total_variation_u']:.4g}",
+              f"  wall time          {m['wall_time']:.3g} s ({m['steps_per_second']:.4g} {m['steps_kind']}/s)",
+              f"  final state        {r.final_state}"]
     if r.log:
         lines.append(f"  log                {r.log}")
     return "\n".join(lines)

@@ -24,8 +24,8 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-NEEDED = {"/tracking": ("e", "rho"), "/control": ("u",)}
-"""The channels and fields every standard figure set draws from."""
+NEEDED = {"/tracking": ("e",), "/control": ("u",)}
+"""The channels and fields every standard figure set draws from (ρ too, when the law has a band)."""
 
 
 def check_channels(channels: dict) -> None:
@@ -49,13 +49,14 @@ def standard_figures(channels: dict, title: str, out_dir: Path) -> list[Path]:
     tr = channels["/tracking"]
     t = tr["t"]
     e = tr["e"]
-    rho = tr["rho"][:, 0]
+    rho = tr["rho"][:, 0] if "rho" in tr else None
     fig, axes = plt.subplots(e.shape[1], 1, figsize=(7, 2.6 * e.shape[1]), squeeze=False)
     for i in range(e.shape[1]):
         ax = axes[i, 0]
         ax.plot(t, e[:, i], lw=1.2, label=f"e{i + 1}")
-        ax.plot(t, rho, "k--", lw=0.8, label="±ρ(t)")
-        ax.plot(t, -rho, "k--", lw=0.8)
+        if rho is not None:
+            ax.plot(t, rho, "k--", lw=0.8, label="±ρ(t)")
+            ax.plot(t, -rho, "k--", lw=0.8)
         if "psi" in channels.get("/internals", {}):
             psi = channels["/internals"]["psi"][:, 0]
             ax.plot(t, psi, "r:", lw=0.8, label="±ψ(t) (funnel)")

@@ -59,11 +59,13 @@ class Layout:
             internals[name] = ("sig", slice(k, k + w))
             k += w
         del z
+        tracking = {"y": ("y", None), "e": ("e", None), "e_dot": ("e_dot", None)}
+        if "band" in self.signals:  # a law without a band logs no ρ or margin (their columns stay NaN)
+            tracking.update(rho=("rho", None), margin=("margin", None))
         return {
             "/state": {"q": ("q", None), "qvel": ("qvel", None)},
             "/reference": {"yd": ("yd", None), "yd_dot": ("yd_dot", None), "yd_ddot": ("yd_ddot", None)},
-            "/tracking": {"y": ("y", None), "e": ("e", None), "e_dot": ("e_dot", None), "rho": ("rho", None),
-                          "margin": ("margin", None)},
+            "/tracking": tracking,
             "/control": {"u": ("u", None), "disturbance": ("disturbance", None)},
             "/internals": internals,
         }

@@ -36,6 +36,7 @@ import time
 import types
 import warnings
 from pathlib import Path
+from typing import Any, NamedTuple
 
 import mujoco
 import mujoco.batch
@@ -44,7 +45,7 @@ from numba import njit, objmode
 from numba.core.errors import NumbaWarning
 
 from el_harness import models
-from el_harness.controllers.contract import Nominal
+from el_harness.controllers.contract import LawOut, Nominal, Reference
 from el_harness.controllers.kernels import law_time
 from el_harness.sim import closedloop as cl
 from el_harness.sim import capi
@@ -54,7 +55,10 @@ from el_harness.sim import runner
 from el_harness.errors import InputError
 from el_harness.sim.plant import load_plant, variant_root
 from el_harness.sim.scenario import Scenario
-from el_harness.sim.views import borrow, head, row
+from el_harness.sim import bundles
+from el_harness.sim.bundles import Controller, Dynamics, Sample, TrueOut, Truth
+from el_harness.sim.bundles import Work as WorkBundle
+from el_harness.sim.views import borrow, borrow_all, head, row
 
 ENGINE_ERROR = max(eb.STATUS_TEXT) + 1
 """Stop code of a simulation MuJoCo raised an error in (``mju_error``; the batch keeps its state)."""
@@ -112,50 +116,167 @@ def _stack(arrays: list[np.ndarray], width: int) -> tuple[np.ndarray, np.ndarray
     return out, counts
 
 
+class Run(NamedTuple):
+    """Per-simulation progress of a batch (each (nsim,))."""
+
+    running: np.ndarray
+    """uint8: 1 while the simulation runs."""
+    status: np.ndarray
+    """int64 stop code (``engine_backend`` codes, ``ENGINE_ERROR``)."""
+    done: np.ndarray
+    """int64 steps taken."""
+    warn0: np.ndarray
+    """int64 MuJoCo warning count at the start."""
+    t_before: np.ndarray
+    """Engine time before the step being taken."""
+
+
+class Bound(NamedTuple):
+    """The batch's live ``mujoco.batch`` arrays (``Batch.bind``), a simulation per row."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    applied: np.ndarray
+    """``qfrc_applied``."""
+    time: np.ndarray
+    warning: np.ndarray
+    """(nsim, mjNWARN, 2) MuJoCo's warnings; [:, :, 1] the counts."""
+    qacc: np.ndarray
+    actuator: np.ndarray
+    """``qfrc_actuator``."""
+
+
+class Fixed(NamedTuple):
+    """Per-simulation inputs of a batch (a row each) and the batch's shared constants."""
+
+    plant: Any
+    """The plant's tag (``models.tag``)."""
+    mpar: np.ndarray
+    """Nominal (controller's) plant parameters."""
+    tpar: np.ndarray
+    """True (simulated) plant parameters."""
+    law: Any
+    """The law's tag (``controllers.tag``)."""
+    lpar: np.ndarray
+    ref: np.ndarray
+    """(nsim, ny, 4) reference rows."""
+    noise: np.ndarray
+    """(nsim, max tones, 4) sensor-noise tones; the first ``n_noise[s]`` rows are simulation s's."""
+    n_noise: np.ndarray
+    u_max: np.ndarray
+    bias: np.ndarray
+    fsteps: np.ndarray
+    """(nsim, max steps, 3) force steps, the first ``n_fsteps[s]`` simulation s's."""
+    n_fsteps: np.ndarray
+    tones: np.ndarray
+    """(nsim, max tones, 4) force tones, the first ``n_tones[s]`` simulation s's."""
+    n_tones: np.ndarray
+    u_guard: np.ndarray
+    t_final: np.ndarray
+    rho_T: np.ndarray
+    true_out: np.ndarray
+    """uint8: metrics and logs evaluate the true plant's output (``bundles.Truth.differs``)."""
+    ref_group: np.ndarray
+    """The first simulation with the same reference rows (``_groups``)."""
+    time_group: np.ndarray
+    """The same for the law's ``time_params`` entries."""
+    act: np.ndarray
+    """(nv, nu) the nominal actuation map."""
+    tact: np.ndarray
+    """(nv, nu) the simulated plant's."""
+    h: float
+    K: int
+    log_every: int
+
+
+class Work(NamedTuple):
+    """Per-simulation scratch (a row each), kept from ``pre_step`` for ``log_rows``."""
+
+    meas: np.ndarray
+    y: np.ndarray
+    ydot: np.ndarray
+    yd: np.ndarray
+    yd1: np.ndarray
+    yd2: np.ndarray
+    f: np.ndarray
+    binv: np.ndarray
+    zdot: np.ndarray
+    sg: np.ndarray
+    margin: np.ndarray
+    dist: np.ndarray
+    e: np.ndarray
+    yt: np.ndarray
+    """The true plant's output (``bundles.TrueOut``) and ẏ, f, B⁻¹ below."""
+    ydt: np.ndarray
+    ft: np.ndarray
+    binvt: np.ndarray
+
+
+class Log(NamedTuple):
+    """A block's log rows."""
+
+    buf: np.ndarray
+    """(nsim, rows per block, layout width)."""
+    cols: bundles.Columns
+    rows: np.ndarray
+    """int64 (nsim,) rows written so far in this block, advanced by ``log_rows``."""
+
+
+class Pass(NamedTuple):
+    """What one ``pre_step`` pass does."""
+
+    check_prev: bool
+    """First check the step the batch just took (warnings, time, finite state)."""
+    control: bool
+    """Then prepare this step (disturbance, controller, checks, metrics, ctrl)."""
+    defer_log: bool
+    """A log tick: leave the row and z ← z + K h ż to ``log_rows``."""
+
+
+@njit(cache=True, inline="always")
+def _sim(fixed, work, state, s, nom):
+    """Simulation s's controller, its scratch and the true plant's (``el_harness.sim.bundles``),
+    as borrowed rows."""
+    ctl = Controller(fixed.plant, row(fixed.mpar, s), fixed.law, row(fixed.lpar, s), row(fixed.ref, s),
+                     head(fixed.noise, s, fixed.n_noise[s]), row(fixed.u_max, s), borrow(fixed.act))
+    w = WorkBundle(row(work.meas, s), row(work.y, s), row(work.ydot, s),
+                   Reference(row(work.yd, s), row(work.yd1, s), row(work.yd2, s)), nom,
+                   LawOut(row(state.u, s), row(work.zdot, s), row(work.sg, s)))
+    truth = Truth(row(fixed.tpar, s), borrow(fixed.tact), fixed.true_out[s])
+    tr = TrueOut(row(work.yt, s), row(work.ydt, s), row(work.ft, s), row(work.binvt, s), row(work.e, s))
+    return ctl, w, truth, tr
+
+
 @njit(cache=True, error_model="numpy", nogil=True)
-def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, state, work, ids, n_ids):
+def pre_step(step, what, run, bound, fixed, state, work, ids, n_ids):
     """One batch step's compiled pass before the engine steps; returns how many still run.
 
     Args:
       step: the step about to be taken (t = step h [s]).
-      check_prev: first check the step the batch just took (warnings, time, finite state).
-      control: then prepare this step (disturbance, controller, checks, metrics, ctrl).
-      defer_log: a log tick: leave the row and z ← z + K h ż to ``log_rows``.
-      run: (running (nsim,) uint8, status code (nsim,), steps done (nsim,), warning sum at
-        the start (nsim,), engine time before the step (nsim,)).
-      bound: the batch's live arrays (qpos, qvel, ctrl, qfrc_applied, time, warning
-        (nsim, mjNWARN, 2), qacc, qfrc_actuator).
-      fixed: per-simulation inputs (plant tag, nominal params, true params, law tag, law
-        params, reference, sensor-noise tones and counts, u_max, bias, steps and counts,
-        tones and counts, u_guard, t_final, rho_T, true_out: metrics and logs use the true
-        plant's output, as ``run_block``'s flag; reference group: the first simulation
-        with the same reference rows, ``_groups``; time group: the same for the law's
-        ``time_params`` entries).
-      state: per-simulation controller state and metrics (z, u, u_prev, per, glob).
-      work: per-simulation scratch kept for ``log_rows`` (meas, y, ydot, yd, yd1, yd2, f,
-        binv, zdot, sg, margin, dist, e, true y, true ẏ, true f, true B⁻¹).
+      what: a ``Pass``.
+      run, bound, fixed, state, work: the batch's ``Run``, ``Bound``, ``Fixed``,
+        ``bundles.State`` (a row per simulation) and ``Work``.
       ids, n_ids: the simulations to visit, ``ids[:n_ids]`` (at least those still running).
         Loading each index keeps LLVM from strength-reducing the ~40 per-simulation row
         addresses into induction variables, which it spilled to the stack and updated for
-        every simulation visited: a pass over 256 stopped simulations took 4.6 us with
-        ``for s in range(nsim)``, 1.0 us this way.
+        every simulation visited (``for s in range(nsim)`` was several times slower over
+        stopped simulations).
     """
-    running, status, done, warn0, t_before = run
-    qpos, qvel, ctrl, applied, d_time, warning = bound[0], bound[1], bound[2], bound[3], bound[4], bound[5]
-    (plant, mpar, tpar, law, lpar, ref, noise, n_noise, u_max, bias, fsteps, n_fsteps, tones, n_tones,
-     u_guard, t_final, rho_T, true_out, ref_group, time_group, act) = fixed
-    z, u, u_prev, per, glob = state
-    meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
+    running, status, done, warn0, t_before = run.running, run.status, run.done, run.warn0, run.t_before
+    qpos, qvel, ctrl, applied, d_time, warning = bound.qpos, bound.qvel, bound.ctrl, bound.applied, bound.time, \
+        bound.warning
+    law, h, K = fixed.law, fixed.h, fixed.K
+    z = state.z
     nv = qpos.shape[1]
-    nu = u.shape[1]
+    nu = state.u.shape[1]
     nz = z.shape[1]
-    nsig = sg.shape[1]
     t = step * h
     n_running = 0
     ref_src = -1  # a simulation whose (yd, yd1, yd2) rows hold its reference at t
     time_src = -1  # the simulation whose law terms of t alone ``tt`` holds
     tt = (0.0, 0.0, 0.0)
-    ny = y.shape[1]
+    ny = work.y.shape[1]
     # The nominal model's terms, shared by the simulations visited one after the other: NaN
     # unless the law asks for them (controllers/contract.py, USES_DYNAMICS).
     nM, nc, ng, npas = np.full((nv, nv), np.nan), np.full(nv, np.nan), np.full(nv, np.nan), np.full(nv, np.nan)
@@ -163,103 +284,97 @@ def pre_step(step, check_prev, control, defer_log, h, K, run, bound, fixed, stat
         s = ids[k]
         if running[s] == 0:
             continue
-        if check_prev:
-            w = 0
+        if what.check_prev:
+            wsum = 0
             for j in range(warning.shape[1]):
-                w += warning[s, j, 1]
-            stop = eb.step_status(w, warn0[s], d_time[s], t_before[s], row(qpos, s), row(qvel, s))
+                wsum += warning[s, j, 1]
+            stop = eb.step_status(wsum, warn0[s], d_time[s], t_before[s], row(qpos, s), row(qvel, s))
             done[s] += 1
             if stop != eb.OK:
                 status[s] = stop
                 running[s] = 0
                 continue
-        if control:
+        if what.control:
             # Per-simulation rows as borrowed views (el_harness.sim.views: no reference counting).
-            dist_s = row(dist, s)
-            cl.forces_eval(row(bias, s), head(fsteps, s, n_fsteps[s]), head(tones, s, n_tones[s]), t, dist_s)
+            dist_s = row(work.dist, s)
+            cl.forces_eval(row(fixed.bias, s), head(fixed.fsteps, s, fixed.n_fsteps[s]),
+                           head(fixed.tones, s, fixed.n_tones[s]), t, dist_s)
             for j in range(nv):
                 applied[s, j] = dist_s[j]
             if step % K == 0:
-                y_s, ydot_s, yd_s, u_s, zdot_s = row(y, s), row(ydot, s), row(yd, s), row(u, s), row(zdot, s)
-                yd1_s, yd2_s = row(yd1, s), row(yd2, s)
+                nom = Nominal(borrow(nM), borrow(nc), borrow(ng), borrow(npas), borrow(fixed.act), row(work.f, s),
+                              row(work.binv, s))
+                ctl, w, truth, tr = _sim(fixed, work, state, s, nom)
+                ref = w.ref
                 # The reference once per batch step for the simulations whose reference rows are
                 # the same bits (a copy of the same function's values: results unchanged).
-                if ref_src >= 0 and ref_group[s] == ref_group[ref_src]:
-                    for i in range(yd_s.shape[0]):
-                        yd_s[i] = yd[ref_src, i]
-                        yd1_s[i] = yd1[ref_src, i]
-                        yd2_s[i] = yd2[ref_src, i]
+                if ref_src >= 0 and fixed.ref_group[s] == fixed.ref_group[ref_src]:
+                    for i in range(ref.yd.shape[0]):
+                        ref.yd[i] = work.yd[ref_src, i]
+                        ref.yd1[i] = work.yd1[ref_src, i]
+                        ref.yd2[i] = work.yd2[ref_src, i]
                 else:
-                    cl.reference_eval(row(ref, s), t, yd_s, yd1_s, yd2_s)
+                    cl.reference_eval(ctl.ref, t, ref.yd, ref.yd1, ref.yd2)
                     ref_src = s
                 # Likewise the law's terms of t alone (ρ(t), ψ(t)): the same function of the same bits.
-                if time_src < 0 or time_group[s] != time_group[time_src]:
-                    tt = law_time(law, row(lpar, s), ny, t)
+                if time_src < 0 or fixed.time_group[s] != fixed.time_group[time_src]:
+                    tt = law_time(law, ctl.lpar, ny, t)
                     time_src = s
-                nom = Nominal(borrow(nM), borrow(nc), borrow(ng), borrow(npas), borrow(act), row(f, s), row(binv, s))
-                m = cl.controller_given_time(plant, row(mpar, s), law, row(lpar, s), tt,
-                                             head(noise, s, n_noise[s]), row(u_max, s), t, row(qpos, s), row(qvel, s),
-                                             row(z, s), row(meas, s), y_s, ydot_s, yd_s, yd1_s, yd2_s, nom,
-                                             u_s, zdot_s, row(sg, s))
-                margin[s] = m
-                band = sg[s, nsig - 1]
+                m = cl.controller_given_time(ctl, tt, t, row(qpos, s), row(qvel, s), row(z, s), w)
+                work.margin[s] = m
+                band = cl.band_of(law, w.out.sg)
                 if m <= 0.0:
                     status[s] = eb.BOUNDARY
                     running[s] = 0
                     continue
-                code = eb.input_status(u_s, zdot_s, u_guard[s])
+                u_s = w.out.u
+                code = eb.input_status(u_s, w.out.zdot, fixed.u_guard[s])
                 if code != eb.OK:
                     status[s] = code
                     running[s] = 0
                     continue
-                yt_s, ydt_s, e_s = row(yt, s), row(ydt, s), row(e, s)
-                eb.true_error(plant, row(tpar, s), true_out[s], row(qpos, s), row(qvel, s), y_s, ydot_s, yd_s,
-                              yt_s, ydt_s, row(ft, s), row(binvt, s), e_s)
-                cl.metrics_update(row(per, s), row(glob, s), t, K * h, e_s, band, rho_T[s], u_s, row(u_prev, s),
-                                  t_final[s])
+                eb.true_error(fixed.plant, truth, row(qpos, s), row(qvel, s), w, tr)
+                cl.metrics_update(row(state.per, s), row(state.glob, s), t, K * h, tr.e, band, fixed.rho_T[s], u_s,
+                                  row(state.u_prev, s), fixed.t_final[s])
                 for a in range(nu):
                     ctrl[s, a] = u_s[a]
-                if not defer_log:
+                if not what.defer_log:
                     for j in range(nz):
-                        z[s, j] += K * h * zdot_s[j]
+                        z[s, j] += K * h * w.out.zdot[j]
             t_before[s] = d_time[s]
         n_running += 1
     return n_running
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def log_rows(step, h, K, run, bound, fixed, state, work, rows, logbuf, cols):
-    """The log rows of a log tick, after ``Batch.forward``; then z ← z + K h ż (as run_block).
-
-    Args:
-      rows: rows written so far in this block per simulation (nsim,), advanced here.
-      logbuf: (nsim, rows per block, layout width) row buffers.
-      cols: column starts (``runner.engine_columns``).
-    """
-    running = run[0]
-    qpos, qvel, qacc, actuator = bound[0], bound[1], bound[6], bound[7]
-    plant, tpar = fixed[0], fixed[2]
-    z = state[0]
-    u = state[1]
-    meas, y, ydot, yd, yd1, yd2, f, binv, zdot, sg, margin, dist, e, yt, ydt, ft, binvt = work
+def log_rows(step, run, bound, fixed, state, work, log):
+    """The log rows of a log tick, after ``Batch.forward``; then z ← z + K h ż (as run_block)."""
+    running = run.running
+    qpos, qvel, qacc, actuator = bound.qpos, bound.qvel, bound.qacc, bound.actuator
+    z = state.z
+    h, K = fixed.h, fixed.K
     nsim = running.shape[0]
     nv = qpos.shape[1]
     nz = z.shape[1]
+    ny = work.y.shape[1]
+    nu = state.u.shape[1]
     t = step * h
-    M = np.empty((nv, nv))
-    c = np.empty(nv)
-    g = np.empty(nv)
-    p = np.empty(nv)
+    dyn = Dynamics(np.empty((nv, nv)), np.empty(nv), np.empty(nv), np.empty(nv))
+    # log_row reads the reference, u and the signals of Work; the nominal terms stay unread.
+    nom = Nominal(np.empty((nv, nv)), np.empty(nv), np.empty(nv), np.empty(nv), fixed.act, np.empty(ny),
+                  np.empty((nu, ny)))
+    rows, buf = log.rows, log.buf
     for s in range(nsim):
         if running[s] == 0:
             continue
-        if rows[s] < logbuf.shape[1]:
-            eb.log_row(logbuf[s, rows[s]], cols, plant, row(tpar, s), t, row(qpos, s), row(qvel, s), row(qacc, s),
-                       row(actuator, s), row(dist, s), row(yd, s), row(yd1, s), row(yd2, s), row(yt, s), row(ydt, s),
-                       row(e, s), row(u, s), row(z, s), row(sg, s), margin[s], M, c, g, p)
+        if rows[s] < buf.shape[1]:
+            ctl, w, truth, tr = _sim(fixed, work, state, s, nom)
+            at = Sample(t, row(qpos, s), row(qvel, s), row(qacc, s), row(actuator, s), row(work.dist, s))
+            eb.log_row(buf[s, rows[s]], log.cols, fixed.law, fixed.plant, truth, at, w, tr, row(z, s),
+                       work.margin[s], dyn)
             rows[s] += 1
         for j in range(nz):
-            z[s, j] += K * h * zdot[s, j]
+            z[s, j] += K * h * work.zdot[s, j]
 
 
 class _Plants:
@@ -402,8 +517,8 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
     qpos[...] = np.stack([sc.qpos0 for sc in scenarios])
     qvel[...] = np.stack([sc.qvel0 for sc in scenarios])
-    bound = (qpos, qvel, batch.bind("ctrl"), batch.bind("qfrc_applied"), batch.bind("time"), batch.warning,
-             batch.bind("qacc"), batch.bind("qfrc_actuator"))
+    bound = Bound(qpos, qvel, batch.bind("ctrl"), batch.bind("qfrc_applied"), batch.bind("time"), batch.warning,
+                  batch.bind("qacc"), batch.bind("qfrc_actuator"))
 
     noise, n_noise = _stack([sc.noise for sc in scenarios], 4)
     fsteps, n_fsteps = _stack([sc.forces.steps for sc in scenarios], 3)
@@ -411,27 +526,30 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     fixed_ref = np.stack([sc.reference for sc in scenarios])
     lpars = np.stack([sc.law_params.as_array(ny) for sc in scenarios])
     lo, hi = sc0.law.time_params(ny)
-    fixed = (sc0.plant_tag, np.tile(nominal.params.as_array(), (nsim, 1)), tpars, sc0.law_tag,
-             lpars, fixed_ref,
-             noise, n_noise, np.stack([sc.u_max for sc in scenarios]),
-             np.stack([sc.forces.bias for sc in scenarios]), fsteps, n_fsteps, tones, n_tones,
-             np.array([sc.u_guard for sc in scenarios], dtype=float),
-             np.array([0.9 * sc.duration for sc in scenarios]),
-             np.array([float(sc.law_params.rho_T) for sc in scenarios]), true_out, _groups(fixed_ref),
-             _groups(lpars[:, lo:hi]), runner.actuation(nominal))
+    _, log_every, _ = runner.engine_block(sc0)
+    fixed = Fixed(sc0.plant_tag, np.tile(nominal.params.as_array(), (nsim, 1)), tpars, sc0.law_tag,
+                  lpars, fixed_ref,
+                  noise, n_noise, np.stack([sc.u_max for sc in scenarios]),
+                  np.stack([sc.forces.bias for sc in scenarios]), fsteps, n_fsteps, tones, n_tones,
+                  np.array([sc.u_guard for sc in scenarios], dtype=float),
+                  np.array([sc.t_final for sc in scenarios]),
+                  np.array([sc.rho_T for sc in scenarios]), true_out, _groups(fixed_ref),
+                  _groups(lpars[:, lo:hi]), runner.actuation(nominal), runner.actuation(base),
+                  float(sc0.timestep), int(sc0.steps_per_control), int(log_every))
     nz = sc0.law.state_size(ny)
     metrics = [cl.new_metrics(ny) for _ in scenarios]
-    state = (np.stack([sc.law.initial_state(ny).astype(float) for sc in scenarios]), np.zeros((nsim, nu)),
-             np.zeros((nsim, nu)), np.stack([m[0] for m in metrics]), np.stack([m[1] for m in metrics]))
-    work = (np.empty((nsim, 2 * nv)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)),
-            np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, nu, ny)),
-            np.empty((nsim, nz)), np.empty((nsim, layout.nsig)), np.empty(nsim), np.empty((nsim, nv)),
-            np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)),
-            np.empty((nsim, nu, ny)))
+    state = bundles.State(np.stack([sc.law.initial_state(ny).astype(float) for sc in scenarios]),
+                          np.zeros((nsim, nu)), np.zeros((nsim, nu)), np.stack([m[0] for m in metrics]),
+                          np.stack([m[1] for m in metrics]))
+    work = Work(np.empty((nsim, 2 * nv)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)),
+                np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, nu, ny)),
+                np.empty((nsim, nz)), np.empty((nsim, layout.nsig)), np.empty(nsim), np.empty((nsim, nv)),
+                np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)),
+                np.empty((nsim, nu, ny)))
     warn0 = batch.warning[:, :, 1].sum(axis=1).astype(np.int64)
-    run = (np.ones(nsim, dtype=np.uint8), np.zeros(nsim, dtype=np.int64), np.zeros(nsim, dtype=np.int64), warn0,
-           np.zeros(nsim))
-    running, status, done = run[0], run[1], run[2]
+    run = Run(np.ones(nsim, dtype=np.uint8), np.zeros(nsim, dtype=np.int64), np.zeros(nsim, dtype=np.int64), warn0,
+              np.zeros(nsim))
+    running, status, done = run.running, run.status, run.done
 
     errors: dict[int, str] = {}
     sinks: list = [None] * nsim
@@ -455,7 +573,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     h = sc0.timestep
     results = []
     final_q, final_v = np.array(qpos), np.array(qvel)
-    z = state[0]
+    z = state.z
     cols = layout.columns()
     for s, sc in enumerate(scenarios):
         steps = int(done[s])
@@ -476,7 +594,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
             fin = np.concatenate([last[cols["q"]], last[cols["qvel"]], z[s]])
         else:
             fin = np.concatenate([np.full(2 * nv, np.nan), z[s]])
-        out = (st, message, steps * h, steps, records, state[3][s], state[4][s], fin)
+        out = (st, message, steps * h, steps, records, state.per[s], state.glob[s], fin)
         result = runner.assemble(sc, "engine", layout, out, wall / nsim, y0s[s])
         if sinks[s] is not None:
             try:
@@ -492,11 +610,10 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
 
 def _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_records, intr, errors):
     """Steps the batch block by block; returns each simulation's row blocks and interrupt flags."""
-    h, K = sc0.timestep, sc0.steps_per_control
     n_total = sc0.physics_steps  # the last whole step not past the duration, as runner._run_engine
-    block, log_every, rows_per_block = runner.engine_block(sc0)
+    block, _, rows_per_block = runner.engine_block(sc0)
     cols = runner.engine_columns(layout)
-    running = run[0]
+    running = run.running
     nsim = running.shape[0]
     blocks = [[] for _ in range(nsim)]
     flags = [None] * nsim
@@ -510,8 +627,7 @@ def _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_record
             n = min(block, n_total - step)
             logbuf = np.empty((nsim, rows_per_block, layout.width))
             rows[:] = 0
-            n_running = run_steps(step, n, n_running, h, K, log_every, run, bound, fixed, state, work, rows, logbuf,
-                                  cols, ids)
+            n_running = run_steps(step, n, n_running, run, bound, fixed, state, work, Log(logbuf, cols, rows), ids)
             step += n
             for s in range(nsim):
                 r = int(rows[s])
@@ -574,21 +690,21 @@ warnings.filterwarnings("ignore", message="Code running in object mode won't all
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def run_steps(step0, n, n_running, h, K, log_every, run, bound, fixed, state, work, rows, logbuf, cols, ids):
+def run_steps(step0, n, n_running, run, bound, fixed, state, work, log, ids):
     """Up to n batch steps from step0 in compiled code, the last one checked; returns n_running.
 
     Each step: ``pre_step``; at a log tick ``Batch.forward`` and ``log_rows``; ``Batch.step``.
-    The two batch calls are the only Python in the loop (``objmode``: 0.5-0.7 us per entry
-    measured, on the simulations in ``ids[:n_running]``); a Python loop calling ``pre_step``
-    paid numba's dispatch of its ~50 array arguments at every step instead (10.4 us per
-    call measured with every simulation stopped).
+    The two batch calls are the only Python in the loop (``objmode``, on the simulations in
+    ``ids[:n_running]``): a Python loop calling ``pre_step`` would pay numba's dispatch of its
+    arguments at every step instead.
     """
-    running = run[0]
+    running = run.running
+    K, log_every = fixed.K, fixed.log_every
     pending = False
     for j in range(n):
         st = step0 + j
         tick = st % K == 0 and (st // K) % log_every == 0
-        now = pre_step(st, pending, True, tick, h, K, run, bound, fixed, state, work, ids, n_running)
+        now = pre_step(st, Pass(pending, True, tick), run, bound, fixed, state, work, ids, n_running)
         pending = False
         if now != n_running:
             n_running = now
@@ -598,12 +714,12 @@ def run_steps(step0, n, n_running, h, K, log_every, run, bound, fixed, state, wo
         if tick:
             with objmode():
                 _forward(n_running)
-            log_rows(st, h, K, run, bound, fixed, state, work, rows, logbuf, cols)
+            log_rows(st, run, bound, fixed, state, work, log)
         with objmode():
             _batch_step(n_running)
         pending = True
     if pending:  # check the block's last step
-        now = pre_step(step0 + n, True, False, False, h, K, run, bound, fixed, state, work, ids, n_running)
+        now = pre_step(step0 + n, Pass(True, False, False), run, bound, fixed, state, work, ids, n_running)
         if now != n_running:
             n_running = now
             _running_ids(running, ids)
@@ -615,7 +731,7 @@ def _step(batch, ids, run, errors: dict) -> None:
     try:
         batch.step(ids)
     except mujoco.batch.SimulationError as exc:
-        running, status = run[0], run[1]
+        running, status = run.running, run.status
         for s in exc.ids:
             running[s] = 0
             status[s] = ENGINE_ERROR

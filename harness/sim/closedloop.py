@@ -9,7 +9,8 @@ how the plant is advanced:
 - ``forces_eval``: generalized-force disturbance D(t) (bias + steps + tones);
 - ``controller_eval``: reference and the law's terms of t alone (``kernels.law_time``), then
   measurement (with sensor noise) → output map → law → actuator limit
-  (``controller_given_time``), returning the law's boundary margin;
+  (``controller_given_time``), returning the law's boundary margin; it takes the controller
+  and its scratch as named bundles (``el_harness.sim.bundles``: ``Controller``, ``Work``);
 - ``metrics_update``: the run metrics, accumulated on any time grid.
 
 Array conventions: tones are rows ``[channel, amplitude, omega, phase]`` (value
@@ -28,8 +29,8 @@ from numba.extending import overload
 
 from el_harness import _tags, models
 from el_harness.controllers.contract import LawOut, Measured, Nominal, Reference
-from el_harness.controllers.kernels import law_given_time, law_time, uses_dynamics
-from el_harness.sim.views import borrow
+from el_harness.controllers.kernels import has_band, law_given_time, law_time, uses_dynamics
+from el_harness.sim.bundles import Work
 
 
 # Metric accumulator layout: per-output rows and global scalars (see metrics_update).
@@ -108,40 +109,39 @@ def forces_eval(bias, steps, tones, t, out):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def controller_eval(plant, mpar, law, lpar, ref, noise, u_max, t, q, qvel, z,
-                    meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg):
+def controller_eval(ctl, t, q, qvel, z, w):
     """One controller evaluation at time t from the true state (q, q̇).
 
-    Writes the measured state ``meas`` (2 nv: q then q̇, with sensor noise), the output and
-    reference, the nominal model terms ``nom`` (a ``controllers.contract.Nominal`` of scratch
-    arrays), u (clipped to ±u_max), ż and the law's signals; returns the law's margin.
+    ``ctl`` is the controller (``bundles.Controller``), ``w`` its ``bundles.Work``: writes the
+    measured state and output, the reference, the nominal model terms ``w.nom``, u (clipped to
+    ±u_max), ż and the law's signals; returns the law's margin.
     """
-    reference_eval(ref, t, yd, yd1, yd2)
-    return controller_given_time(plant, mpar, law, lpar, law_time(law, lpar, yd.shape[0], t), noise, u_max,
-                                 t, q, qvel, z, meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg)
+    reference_eval(ctl.ref, t, w.ref.yd, w.ref.yd1, w.ref.yd2)
+    return controller_given_time(ctl, law_time(ctl.law, ctl.lpar, w.y.shape[0], t), t, q, qvel, z, w)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def controller_given_time(plant, mpar, law, lpar, tt, noise, u_max, t, q, qvel, z,
-                          meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg):
-    """``controller_eval`` with (yd, yd1, yd2) holding the reference at t and ``tt`` the law's
-    terms of t alone (``kernels.law_time``): the batch pass evaluates both once per batch step
-    for the simulations that share their parameters."""
+def controller_given_time(ctl, tt, t, q, qvel, z, w):
+    """``controller_eval`` with ``w.ref`` holding the reference at t and ``tt`` the law's terms
+    of t alone (``kernels.law_time``): the batch pass evaluates both once per batch step for
+    the simulations that share their parameters."""
     nv = q.shape[0]
+    meas = w.meas
     for j in range(nv):
         meas[j] = q[j]
         meas[nv + j] = qvel[j]
-    if noise.shape[0] != 0:
-        tones_eval(noise, t, meas)
+    if ctl.noise.shape[0] != 0:
+        tones_eval(ctl.noise, t, meas)
     mq, mv = meas[:nv], meas[nv:]
-    if noise.shape[0] == 0:
-        plant_output(plant, mpar, q, qvel, y, ydot, nom.f, nom.binv)
+    nom = w.nom
+    if ctl.noise.shape[0] == 0:
+        plant_output(ctl.plant, ctl.par, q, qvel, w.y, w.ydot, nom.f, nom.binv)
     else:
-        plant_output(plant, mpar, mq, mv, y, ydot, nom.f, nom.binv)
-    if uses_dynamics(law):
-        plant_dynamics(plant, mpar, mq, mv, nom.M, nom.c, nom.g, nom.p)
-    margin = law_given_time(law, lpar, tt, Measured(mq, mv, y, ydot), Reference(yd, yd1, yd2), nom, z,
-                            LawOut(u, zdot, sg))
+        plant_output(ctl.plant, ctl.par, mq, mv, w.y, w.ydot, nom.f, nom.binv)
+    if uses_dynamics(ctl.law):
+        plant_dynamics(ctl.plant, ctl.par, mq, mv, nom.M, nom.c, nom.g, nom.p)
+    margin = law_given_time(ctl.law, ctl.lpar, tt, Measured(mq, mv, w.y, w.ydot), w.ref, nom, z, w.out)
+    u, u_max = w.out.u, ctl.u_max
     for a in range(u.shape[0]):
         if u[a] > u_max[a]:
             u[a] = u_max[a]
@@ -151,10 +151,21 @@ def controller_given_time(plant, mpar, law, lpar, tt, noise, u_max, t, q, qvel, 
 
 
 @njit(cache=True, inline="always")
-def borrow_nominal(nom):
-    """``nom`` with every array a borrowed view (``el_harness.sim.views``)."""
-    return Nominal(borrow(nom.M), borrow(nom.c), borrow(nom.g), borrow(nom.p), borrow(nom.B), borrow(nom.f),
-                   borrow(nom.binv))
+def band_of(law, sg):
+    """The band the law reports at its last evaluation (its last signal, ``band``), or inf for
+    a law without one (``kernels.has_band``), which no error violates."""
+    if has_band(law):
+        return sg[sg.shape[0] - 1]
+    return np.inf
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def new_work(act, ny, out):
+    """A ``bundles.Work`` of scratch arrays for a controller with actuation map ``act`` (nv, nu)
+    that writes into ``out`` (a ``LawOut``)."""
+    nv = act.shape[0]
+    return Work(np.empty(2 * nv), np.empty(ny), np.empty(ny), Reference(np.empty(ny), np.empty(ny), np.empty(ny)),
+                new_nominal(act, ny), out)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -169,6 +180,12 @@ def new_nominal(act, ny):
 def nominal_scratch(nv: int, nu: int, ny: int, act: np.ndarray) -> Nominal:
     """``new_nominal`` from Python, with a copy of ``act`` (nv, nu)."""
     return new_nominal(np.ascontiguousarray(act, dtype=float).reshape(nv, nu).copy(), ny)
+
+
+def work_scratch(act: np.ndarray, ny: int, nz: int, nsig: int) -> Work:
+    """``new_work`` from Python, with a copy of ``act`` (nv, nu) and new output arrays."""
+    act = np.ascontiguousarray(act, dtype=float).copy()
+    return new_work(act, ny, LawOut(np.empty(act.shape[1]), np.empty(nz), np.empty(nsig)))
 
 
 @njit(cache=True, inline="always", error_model="numpy")

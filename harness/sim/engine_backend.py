@@ -15,12 +15,18 @@ releases the GIL (``nogil``), so the logger's thread encodes block k while block
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit
 
+from el_harness.controllers.contract import LawOut
+from el_harness.controllers.kernels import has_band
 from el_harness.sim import capi
 from el_harness.sim import closedloop as cl
-from el_harness.sim.views import borrow
+from el_harness.sim.bundles import Dynamics, Sample, TrueOut, Work
+from el_harness.sim.closedloop import plant_dynamics, plant_output
+from el_harness.sim.views import borrow, borrow_all
 
 OK, BOUNDARY, NONFINITE, GUARD, WARNING, TIME_STUCK = range(6)
 STATUS_TEXT = {BOUNDARY: "boundary", NONFINITE: "non-finite state or input", GUARD: "|u| beyond the divergence guard",
@@ -59,165 +65,147 @@ def step_status(warn, warn0, t_now, t_before, q, qvel):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def true_error(plant, tpar, true_out, q, qvel, y, ydot, yd, yt, ydt, ft, binvt, e):
-    """The true plant's output (yt, ẏt) and error e = yt − y_d, which metrics and logs use; the
-    measured output (y, ẏ) when it cannot differ (``true_out`` false)."""
-    if true_out:
-        cl.plant_output(plant, tpar, q, qvel, yt, ydt, ft, binvt)
+def true_error(plant, truth, q, qvel, w, tr):
+    """The true plant's output and error e = y − y_d into ``tr`` (``bundles.TrueOut``), which
+    metrics and logs use; the measured output ``w.y``, ``w.ydot`` when it cannot differ
+    (``truth.differs`` false)."""
+    if truth.differs:
+        plant_output(plant, truth.par, q, qvel, tr.y, tr.ydot, tr.f, tr.binv)
     else:
-        for i in range(y.shape[0]):
-            yt[i] = y[i]
-            ydt[i] = ydot[i]
-    for i in range(y.shape[0]):
-        e[i] = yt[i] - yd[i]
+        for i in range(w.y.shape[0]):
+            tr.y[i] = w.y[i]
+            tr.ydot[i] = w.ydot[i]
+    yd = w.ref.yd
+    for i in range(yd.shape[0]):
+        tr.e[i] = tr.y[i] - yd[i]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def log_row(rec, cols, plant, tpar, t, q, qvel, qacc, actuator, dist, yd, yd1, yd2, yt, ydt, e, u, z, sg,
-            margin, M, c, g, p):
-    """One log row (``runner.engine_columns`` layout) at an engine state after ``mj_forward``,
-    with the true analytic model's residual M q̈ + C q̇ + G − passive − actuator − D at the
-    engine's q̈ (M, c, g, p: scratch)."""
+def log_row(rec, cols, law, plant, truth, at, w, tr, z, margin, dyn):
+    """One log row (columns ``cols``, a ``bundles.Columns``) at an engine state ``at``
+    (``bundles.Sample``, after ``mj_forward``), with the true analytic model's residual
+    M q̈ + C q̇ + G − passive − actuator − D at the engine's q̈ (``dyn``: scratch). A law without
+    a band logs NaN as ρ and margin (absent)."""
+    q, qvel = at.q, at.qvel
     nv = q.shape[0]
-    band = sg[sg.shape[0] - 1]
-    cl.plant_dynamics(plant, tpar, q, qvel, M, c, g, p)
-    rec[0] = t
+    sg = w.out.sg
+    band = sg[sg.shape[0] - 1] if has_band(law) else np.nan
+    plant_dynamics(plant, truth.par, q, qvel, dyn.M, dyn.c, dyn.g, dyn.p)
+    rec[0] = at.t
     for j in range(nv):
-        rec[cols[0] + j] = q[j]
-        rec[cols[1] + j] = qvel[j]
-        rec[cols[12] + j] = dist[j]
-        acc = c[j] + g[j] - p[j] - actuator[j] - dist[j]
+        rec[cols.q + j] = q[j]
+        rec[cols.qvel + j] = qvel[j]
+        rec[cols.dist + j] = at.dist[j]
+        acc = dyn.c[j] + dyn.g[j] - dyn.p[j] - at.actuator[j] - at.dist[j]
         for l in range(nv):
-            acc += M[j, l] * qacc[l]
-        rec[cols[16] + j] = acc
-    for i in range(yd.shape[0]):
-        rec[cols[2] + i] = yd[i]
-        rec[cols[3] + i] = yd1[i]
-        rec[cols[4] + i] = yd2[i]
-        rec[cols[5] + i] = yt[i]
-        rec[cols[6] + i] = ydt[i]
-        rec[cols[7] + i] = e[i]
-        rec[cols[8] + i] = ydt[i] - yd1[i]
-        rec[cols[10] + i] = band - abs(e[i])
-    rec[cols[9]] = band
+            acc += dyn.M[j, l] * at.qacc[l]
+        rec[cols.residual + j] = acc
+    ref = w.ref
+    for i in range(ref.yd.shape[0]):
+        rec[cols.yd + i] = ref.yd[i]
+        rec[cols.yd1 + i] = ref.yd1[i]
+        rec[cols.yd2 + i] = ref.yd2[i]
+        rec[cols.y + i] = tr.y[i]
+        rec[cols.ydot + i] = tr.ydot[i]
+        rec[cols.e + i] = tr.e[i]
+        rec[cols.edot + i] = tr.ydot[i] - ref.yd1[i]
+        rec[cols.margin + i] = band - abs(tr.e[i])
+    rec[cols.rho] = band
+    u = w.out.u
     for a in range(u.shape[0]):
-        rec[cols[11] + a] = u[a]
+        rec[cols.u + a] = u[a]
     for j in range(z.shape[0]):
-        rec[cols[13] + j] = z[j]
+        rec[cols.z + j] = z[j]
     for j in range(sg.shape[0]):
-        rec[cols[14] + j] = sg[j]
-    rec[cols[15]] = margin
+        rec[cols.sig + j] = sg[j]
+    rec[cols.law_margin] = margin
+
+
+class Scratch(NamedTuple):
+    """run_block's scratch for its loop."""
+
+    w: Work
+    tr: TrueOut
+    dyn: Dynamics
+    dist: np.ndarray
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def run_block(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
-              plant, mpar, tpar, law, lpar, act, ref, noise, u_max, bias, steps, tones, u_guard,
-              h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
-              out):
-    """Advances up to n_steps physics steps. out[0] status, out[1] steps done, out[2] rows.
+def run_block(eng, ctl, truth, forces, loop, state, rows, step0, n_steps, out):
+    """Advances up to n_steps physics steps from step ``step0``. out[0] status, out[1] steps
+    done, out[2] log rows written into ``rows.buf``.
 
-    Metrics and logged errors use the true output of the simulated plant; the controller sees
-    the measured one. They differ only with sensor noise or an output map changed by the
-    mismatch (``true_out``: then the true output is evaluated with ``tpar``).
-
-    cols: int array of column starts [q, qvel, yd, yd1, yd2, y, ydot, e, edot, rho, margin,
-    u, dist, z, sig, law_margin, residual] (see el_harness.log.layout).
+    The bundles (``el_harness.sim.bundles``): ``eng`` the MuJoCo model and data, ``ctl`` the
+    controller, ``truth`` the simulated plant, ``forces`` the disturbance, ``loop`` the run's
+    constants, ``state`` what carries over between blocks (updated). Metrics and logged
+    errors use the true output of the simulated plant; the controller sees the measured one.
     """
-    nv = d_qpos.shape[0]
-    ny = ref.shape[0]
-    nz = z.shape[0]
-    nsig = cols[15] - cols[14]
-    meas = np.empty(2 * nv)
-    y = np.empty(ny)
-    ydot = np.empty(ny)
-    yd = np.empty(ny)
-    yd1 = np.empty(ny)
-    yd2 = np.empty(ny)
-    nom = cl.new_nominal(act.copy(), ny)
-    zdot = np.empty(nz)
-    sg = np.empty(nsig)
-    dist = np.empty(nv)
-    M = np.empty((nv, nv))
-    c = np.empty(nv)
-    g = np.empty(nv)
-    p = np.empty(nv)
-    e = np.empty(ny)
-    yt = np.empty(ny)
-    ydt = np.empty(ny)
-    ft = np.empty(ny)
-    binvt = np.empty((u.shape[0], ny))
-    return _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
-                  plant, mpar, tpar, law, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
-                  h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
-                  out,
-                  meas, y, ydot, yd, yd1, yd2, nom, zdot, sg, dist, M, c, g, p, e, yt, ydt, ft, binvt)
+    nv = eng.qpos.shape[0]
+    ny = ctl.ref.shape[0]
+    nsig = rows.cols.law_margin - rows.cols.sig
+    w = cl.new_work(ctl.act.copy(), ny, LawOut(state.u, np.empty(state.z.shape[0]), np.empty(nsig)))
+    tr = TrueOut(np.empty(ny), np.empty(ny), np.empty(ny), np.empty((state.u.shape[0], ny)), np.empty(ny))
+    dyn = Dynamics(np.empty((nv, nv)), np.empty(nv), np.empty(nv), np.empty(nv))
+    return _steps(eng, ctl, truth, forces, loop, state, rows, Scratch(w, tr, dyn, np.empty(nv)), step0, n_steps,
+                  out)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _steps(mj_step, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied, d_actuator, d_time, d_warn,
-           plant, mpar, tpar, law, lpar, ref, noise, u_max, bias, steps, tones, u_guard,
-           h, K, n_steps, step0, log_every, t_final, rho_T, true_out, z, u, u_prev, per, glob, logbuf, cols,
-           out,
-           meas, y, ydot, yd, yd1, yd2, nom, zdot, sg, dist, M, c, g, p, e, yt, ydt, ft, binvt):
-    """run_block's loop, on borrowed views of its arrays (``el_harness.sim.views``: the run_block frame
-    owns them for the whole call), so the inlined kernels take no atomic references per step."""
-    d_qpos, d_qvel, d_qacc, d_ctrl = borrow(d_qpos), borrow(d_qvel), borrow(d_qacc), borrow(d_ctrl)
-    d_applied, d_actuator, d_time, d_warn = borrow(d_applied), borrow(d_actuator), borrow(d_time), borrow(d_warn)
-    mpar, tpar, lpar, ref, noise = borrow(mpar), borrow(tpar), borrow(lpar), borrow(ref), borrow(noise)
-    u_max, bias, steps, tones, z = borrow(u_max), borrow(bias), borrow(steps), borrow(tones), borrow(z)
-    u, u_prev, per, glob, logbuf = borrow(u), borrow(u_prev), borrow(per), borrow(glob), borrow(logbuf)
-    cols, out, meas, y, ydot = borrow(cols), borrow(out), borrow(meas), borrow(y), borrow(ydot)
-    yd, yd1, yd2, nom = borrow(yd), borrow(yd1), borrow(yd2), cl.borrow_nominal(nom)
-    zdot, sg, dist, M, c = borrow(zdot), borrow(sg), borrow(dist), borrow(M), borrow(c)
-    g, p, e, yt, ydt = borrow(g), borrow(p), borrow(e), borrow(yt), borrow(ydt)
-    ft, binvt = borrow(ft), borrow(binvt)
-    nv = d_qpos.shape[0]
+def _steps(eng, ctl, truth, forces, loop, state, rows, scratch, step0, n_steps, out):
+    """run_block's loop, on borrowed views of every array (``el_harness.sim.views``: the
+    run_block frame owns them for the whole call), so the inlined kernels take no atomic
+    references per step."""
+    eng, ctl, truth, forces = borrow_all(eng), borrow_all(ctl), borrow_all(truth), borrow_all(forces)
+    state, rows, scratch, out = borrow_all(state), borrow_all(rows), borrow_all(scratch), borrow(out)
+    w, tr, dyn, dist = scratch.w, scratch.tr, scratch.dyn, scratch.dist
+    h, K = loop.h, loop.K
+    u, z = state.u, state.z
+    nv = eng.qpos.shape[0]
     nz = z.shape[0]
-    nsig = cols[15] - cols[14]
     warn0 = 0
-    for j in range(d_warn.shape[0]):
-        warn0 += d_warn[j]
-    rows = 0
+    for j in range(eng.warn.shape[0]):
+        warn0 += eng.warn[j]
+    n_rows = 0
     status = OK
     k = 0
     while k < n_steps:
         step = step0 + k
         t = step * h
-        cl.forces_eval(bias, steps, tones, t, dist)
+        cl.forces_eval(forces.bias, forces.steps, forces.tones, t, dist)
         for j in range(nv):
-            d_applied[j] = dist[j]
+            eng.applied[j] = dist[j]
         if step % K == 0:
             tick = step // K
-            margin = cl.controller_eval(plant, mpar, law, lpar, ref, noise, u_max, t, d_qpos, d_qvel, z,
-                                        meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg)
-            band = sg[nsig - 1]
+            margin = cl.controller_eval(ctl, t, eng.qpos, eng.qvel, z, w)
+            band = cl.band_of(ctl.law, w.out.sg)
             if margin <= 0.0:
                 status = BOUNDARY
                 break
-            status = input_status(u, zdot, u_guard)
+            status = input_status(u, w.out.zdot, loop.u_guard)
             if status != OK:
                 break
-            true_error(plant, tpar, true_out, d_qpos, d_qvel, y, ydot, yd, yt, ydt, ft, binvt, e)
-            cl.metrics_update(per, glob, t, K * h, e, band, rho_T, u, u_prev, t_final)
+            true_error(ctl.plant, truth, eng.qpos, eng.qvel, w, tr)
+            cl.metrics_update(state.per, state.glob, t, K * h, tr.e, band, loop.rho_T, u, state.u_prev,
+                              loop.t_final)
             for a in range(u.shape[0]):
-                d_ctrl[a] = u[a]
-            if tick % log_every == 0 and rows < logbuf.shape[0]:
-                capi.call2(mj_forward, mp, dp)
-                log_row(logbuf[rows], cols, plant, tpar, t, d_qpos, d_qvel, d_qacc, d_actuator, dist, yd, yd1,
-                        yd2, yt, ydt, e, u, z, sg, margin, M, c, g, p)
-                rows += 1
+                eng.ctrl[a] = u[a]
+            if tick % loop.log_every == 0 and n_rows < rows.buf.shape[0]:
+                capi.call2(eng.forward, eng.model, eng.data)
+                log_row(rows.buf[n_rows], rows.cols, ctl.law, ctl.plant, truth,
+                        Sample(t, eng.qpos, eng.qvel, eng.qacc, eng.actuator, dist), w, tr, z, margin, dyn)
+                n_rows += 1
             for j in range(nz):
-                z[j] += K * h * zdot[j]
-        t_before = d_time[0]
-        capi.call2(mj_step, mp, dp)
+                z[j] += K * h * w.out.zdot[j]
+        t_before = eng.time[0]
+        capi.call2(eng.step, eng.model, eng.data)
         warn = 0
-        for j in range(d_warn.shape[0]):
-            warn += d_warn[j]
-        status = step_status(warn, warn0, d_time[0], t_before, d_qpos, d_qvel)
+        for j in range(eng.warn.shape[0]):
+            warn += eng.warn[j]
+        status = step_status(warn, warn0, eng.time[0], t_before, eng.qpos, eng.qvel)
         if status != OK:
             k += 1
             break
         k += 1
     out[0] = status
     out[1] = k
-    out[2] = rows
+    out[2] = n_rows

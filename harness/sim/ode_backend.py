@@ -14,42 +14,50 @@ a run stops exactly where the gain denominator reaches zero or |u| passes the gu
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 from numba import njit
 
-from el_harness.sim import capi
+from el_harness.controllers.contract import LawOut
+from el_harness.sim import bundles, capi
 from el_harness.sim import closedloop as cl
 
 ANALYTIC, ENGINE = 0, 1
 
 
+class Fixed(NamedTuple):
+    """A run's arguments of ``rhs`` that do not change between evaluations."""
+
+    eng: bundles.Engine
+    ctl: bundles.Controller
+    truth: bundles.Truth
+    forces: bundles.Forces
+    u_guard: float
+
+
 @njit(cache=True, error_model="numpy")
-def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_applied,
-        plant, mpar, tpar, act, law, lpar, ref, noise, u_max, bias, steps, tones, u_guard, u, sg):
+def rhs(kind, t, X, dX, eng, ctl, truth, forces, u_guard, u, sg):
     """dX for X = [q, q̇, z]; returns the law's margin. u and sg receive the input and signals.
+
+    The bundles are ``el_harness.sim.bundles``': ``eng`` the MuJoCo model and data (``ENGINE``
+    kind: its forward dynamics give q̈), ``ctl`` the controller, ``truth`` the simulated plant
+    (``ANALYTIC`` kind: its analytic dynamics give q̈), ``forces`` the disturbance.
 
     An input beyond the divergence guard (or non-finite) gives dX = NaN without calling the
     engine: MuJoCo would warn and zero the actuator force, a silently wrong derivative. The
     solver rejects such trial steps; an accepted state past the guard ends the run (event).
     """
-    nv = act.shape[0]
-    ny = ref.shape[0]
+    nv = ctl.act.shape[0]
+    ny = ctl.ref.shape[0]
     q = X[:nv]
     qvel = X[nv:2 * nv]
     z = X[2 * nv:]
-    meas = np.empty(2 * nv)
-    y = np.empty(ny)
-    ydot = np.empty(ny)
-    yd = np.empty(ny)
-    yd1 = np.empty(ny)
-    yd2 = np.empty(ny)
-    # The controller's nominal terms: allocated here, as passing a bundle of scratch arrays in
-    # cost more per call (each array is unboxed at every evaluation from Python).
-    nom = cl.new_nominal(act, ny)
-    zdot = np.empty(z.shape[0])
-    margin = cl.controller_eval(plant, mpar, law, lpar, ref, noise, u_max, t, q, qvel, z,
-                                meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg)
+    # The controller's scratch: allocated here, as passing a bundle of scratch arrays in cost
+    # more per call (each array is unboxed at every evaluation from Python).
+    w = cl.new_work(ctl.act, ny, LawOut(u, np.empty(z.shape[0]), sg))
+    margin = cl.controller_eval(ctl, t, q, qvel, z, w)
     if margin <= 0.0:
         for j in range(dX.shape[0]):
             dX[j] = 0.0
@@ -60,26 +68,27 @@ def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_ap
                 dX[j] = np.nan
             return margin
     dist = np.empty(nv)
-    cl.forces_eval(bias, steps, tones, t, dist)
+    cl.forces_eval(forces.bias, forces.steps, forces.tones, t, dist)
     for j in range(nv):
         dX[j] = qvel[j]
     if kind == ENGINE:
         for j in range(nv):
-            d_qpos[j] = q[j]
-            d_qvel[j] = qvel[j]
-            d_applied[j] = dist[j]
+            eng.qpos[j] = q[j]
+            eng.qvel[j] = qvel[j]
+            eng.applied[j] = dist[j]
         for a in range(u.shape[0]):
-            d_ctrl[a] = u[a]
-        capi.call2(mj_forward, mp, dp)
+            eng.ctrl[a] = u[a]
+        capi.call2(eng.forward, eng.model, eng.data)
         for j in range(nv):
-            dX[nv + j] = d_qacc[j]
+            dX[nv + j] = eng.qacc[j]
     else:
         M = np.empty((nv, nv))
         c = np.empty(nv)
         g = np.empty(nv)
         p = np.empty(nv)
-        cl.plant_dynamics(plant, tpar, q, qvel, M, c, g, p)
+        cl.plant_dynamics(ctl.plant, truth.par, q, qvel, M, c, g, p)
         rhs_f = np.empty(nv)
+        act = truth.act
         for j in range(nv):
             acc = dist[j] - c[j] - g[j] + p[j]
             for a in range(u.shape[0]):
@@ -89,11 +98,11 @@ def rhs(kind, t, X, dX, mj_forward, mp, dp, d_qpos, d_qvel, d_qacc, d_ctrl, d_ap
         for j in range(nv):
             dX[nv + j] = qacc[j]
     for j in range(z.shape[0]):
-        dX[2 * nv + j] = zdot[j]
+        dX[2 * nv + j] = w.out.zdot[j]
     return margin
 
 
-def bind(kind: int, fixed: tuple, u: np.ndarray, sg: np.ndarray, n: int):
+def bind(kind: int, fixed: Fixed, u: np.ndarray, sg: np.ndarray, n: int):
     """``rhs`` with one run's fixed arguments, as ``call(t, X, dX) -> margin``.
 
     Calls the compiled entry point for those arguments' types directly: numba's per-call type

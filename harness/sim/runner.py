@@ -34,7 +34,7 @@ import mujoco
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
-from el_harness.sim import capi
+from el_harness.sim import bundles, capi
 from el_harness.sim import closedloop as cl
 from el_harness.log import runlog
 from el_harness import signals
@@ -46,6 +46,8 @@ from el_harness.errors import InputError
 from el_harness.sim.scenario import Scenario, is_whole_steps
 
 BACKENDS = ("engine", "engine-ode", "analytic")
+BAND_METRICS = ("constraint", "overshoot", "settling_time")
+"""The metrics of a law's performance band, absent from a run of a law without one."""
 BLOCK_SECONDS = 0.05  # sim time per compiled block (progress, interrupts and log flushes between)
 
 
@@ -127,8 +129,27 @@ def layout_for(sc: Scenario, plant: Plant) -> Layout:
                   signals=sc.law.signals(ny), states=sc.law.state_names(ny))
 
 
-def _rho_T(sc: Scenario) -> float:
-    return float(sc.law_params.rho_T)
+def controller_of(sc: Scenario, nominal: Plant) -> bundles.Controller:
+    """The controller of a run, as the compiled loops take it (``bundles.Controller``)."""
+    return bundles.Controller(sc.plant_tag, nominal.params.as_array(), sc.law_tag, sc.law_params.as_array(sc.ny),
+                              sc.reference, sc.noise, sc.u_max, actuation(nominal))
+
+
+def truth_of(sc: Scenario, nominal: Plant, true: Plant) -> bundles.Truth:
+    """The simulated plant of a run (``bundles.Truth``)."""
+    return bundles.Truth(true.params.as_array(), actuation(true), _true_output_differs(sc, nominal, true))
+
+
+def forces_of(sc: Scenario) -> bundles.Forces:
+    """The run's disturbance D(t) (``bundles.Forces``)."""
+    return bundles.Forces(sc.forces.bias, sc.forces.steps, sc.forces.tones)
+
+
+def engine_of(model: mujoco.MjModel, data: mujoco.MjData) -> bundles.Engine:
+    """``model`` and ``data`` as the compiled loops reach them (``bundles.Engine``)."""
+    return bundles.Engine(capi.MJ_STEP, capi.MJ_FORWARD, capi.address(model), capi.address(data), data.qpos,
+                          data.qvel, data.qacc, data.ctrl, data.qfrc_applied, data.qfrc_actuator,
+                          capi.time_view(data), data.warning.number)
 
 
 def actuation(plant: Plant) -> np.ndarray:
@@ -240,20 +261,11 @@ def check_start(sc: Scenario, plant: Plant) -> None:
     from el_harness.errors import InvalidParameter
 
     ny = sc.ny
-    nsig = sum(sc.law.signals(ny).values())
-    y, ydot = np.empty(ny), np.empty(ny)
-    nom = cl.nominal_scratch(plant.nv, plant.model.nu, ny, actuation(plant))
-    meas = np.empty(2 * plant.nv)
-    yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny)
-    u = np.empty(plant.model.nu)
-    z = sc.law.initial_state(ny)
-    zdot = np.empty_like(z)
-    sg = np.empty(nsig)
-    margin = cl.controller_eval(sc.plant_tag, plant.params.as_array(), sc.law_tag,
-                                sc.law_params.as_array(ny), sc.reference, sc.noise, sc.u_max, 0.0,
-                                sc.qpos0, sc.qvel0, z, meas, y, ydot, yd, yd1, yd2, nom, u, zdot, sg)
-    band = sg[-1]
-    e = np.abs(y - yd)
+    z = sc.law.initial_state(ny).astype(float)
+    w = cl.work_scratch(actuation(plant), ny, z.shape[0], sum(sc.law.signals(ny).values()))
+    margin = cl.controller_eval(controller_of(sc, plant), 0.0, sc.qpos0, sc.qvel0, z, w)
+    band = w.out.sg[-1]
+    e = np.abs(w.y - w.ref.yd)
     if sc.law.NAME == "nfctsm" and np.any(e >= band):
         raise InvalidParameter(f"initial error |e(0)| = {e.max():.4g} must be below rho(0) = {band:.4g} "
                                f"(raise controller.rho0)")
@@ -262,12 +274,9 @@ def check_start(sc: Scenario, plant: Plant) -> None:
                                f"(gain denominator {margin:.3g} <= 0 at t = 0; widen psi0)")
 
 
-def engine_columns(layout: Layout) -> np.ndarray:
-    """Column starts the compiled engine loops write rows with (see ``engine_backend.run_block``)."""
-    cols = layout.columns()
-    return np.array([cols[n].start for n in ("q", "qvel", "yd", "yd_dot", "yd_ddot", "y", "y_dot", "e",
-                                               "e_dot", "rho", "margin", "u", "disturbance", "z", "sig",
-                                               "law_margin", "residual")], dtype=np.int64)
+def engine_columns(layout: Layout) -> bundles.Columns:
+    """Column starts the compiled engine loops write rows with (see ``engine_backend.log_row``)."""
+    return bundles.columns({name: c.start for name, c in layout.columns().items()})
 
 
 def engine_block(sc: Scenario) -> tuple[int, int, int]:
@@ -302,7 +311,6 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     data = mujoco.MjData(model)
     data.qpos[:] = sc.qpos0
     data.qvel[:] = sc.qvel0
-    d_time = capi.time_view(data)
     ny, nu = sc.ny, model.nu
     h = sc.timestep
     K = sc.steps_per_control
@@ -312,24 +320,18 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     col_starts = engine_columns(layout)
     per, glob = cl.new_metrics(ny)
     z = sc.law.initial_state(ny).astype(float)
-    u = np.zeros(nu)
-    u_prev = np.zeros(nu)
+    state = bundles.State(z, np.zeros(nu), np.zeros(nu), per, glob)
     out = np.zeros(3, dtype=np.int64)
-    args_fixed = (capi.MJ_STEP, capi.MJ_FORWARD, capi.address(model), capi.address(data), data.qpos, data.qvel,
-                  data.qacc, data.ctrl, data.qfrc_applied, data.qfrc_actuator, d_time, data.warning.number,
-                  sc.plant_tag, nominal.params.as_array(), true.params.as_array(), sc.law_tag,
-                  sc.law_params.as_array(ny), actuation(nominal), sc.reference, sc.noise, sc.u_max, sc.forces.bias,
-                  sc.forces.steps, sc.forces.tones, sc.u_guard, h, K)
-    blocks, step, status, message = [], 0, "completed", ""
     # The final-error window is the last tenth of the scenario's duration, as on the ODE
     # backends (which end at the duration itself), not of the engine's whole-step horizon.
-    t_final = 0.9 * sc.duration
-    true_out = _true_output_differs(sc, nominal, true)
+    loop = bundles.Loop(h, K, log_every, sc.t_final, sc.rho_T, sc.u_guard)
+    fixed = (engine_of(model, data), controller_of(sc, nominal), truth_of(sc, nominal, true), forces_of(sc), loop,
+             state)
+    blocks, step, status, message = [], 0, "completed", ""
     while step < n_total:
         n = min(block, n_total - step)
         buf = np.empty((rows_per_block, layout.width))
-        eb.run_block(*args_fixed, n, step, log_every, t_final, _rho_T(sc), true_out, z, u, u_prev, per, glob, buf,
-                     col_starts, out)
+        eb.run_block(*fixed, bundles.Rows(buf, col_starts), step, n, out)
         code, done, rows = int(out[0]), int(out[1]), int(out[2])
         blocks.append(buf[:rows])
         if sink is not None and rows:
@@ -375,11 +377,8 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
     nsig = layout.nsig
     u = np.empty(nu)
     sg = np.empty(nsig)
-    act = actuation(true)
-    fixed = (capi.MJ_FORWARD, capi.address(model), capi.address(data), data.qpos, data.qvel, data.qacc,
-             data.ctrl, data.qfrc_applied, sc.plant_tag, nominal.params.as_array(),
-             true.params.as_array(), act, sc.law_tag, sc.law_params.as_array(ny), sc.reference, sc.noise,
-             sc.u_max, sc.forces.bias, sc.forces.steps, sc.forces.tones, sc.u_guard)
+    fixed = ob.Fixed(engine_of(model, data), controller_of(sc, nominal), truth_of(sc, nominal, true), forces_of(sc),
+                     float(sc.u_guard))
     from el_harness.sim import engine
 
     warn0 = engine.warning_counts(data)
@@ -409,7 +408,7 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
     per, glob = cl.new_metrics(ny)
     u_prev = np.zeros(nu)
     blocks = []
-    t_final = 0.9 * sc.duration
+    t_final = sc.t_final
     X, t = X0, 0.0
     # Sample points since the last emit: solver points and log-grid points, in time order.
     pend_t, pend_x, pend_log = [0.0], [X0.copy()], [True]
@@ -497,19 +496,20 @@ def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev,
     y, ydot, f, binv = np.empty(ny), np.empty(ny), np.empty(ny), np.empty((nu, ny))
     r = 0
     rhs = ob.bind(kind, fixed, u, sg, xs.shape[1])
-    output = ob.entry_point(cl.plant_output, (sc.plant_tag, fixed[10], xs[0, :nv].copy(), xs[0, nv:2 * nv].copy(),
+    tpar = fixed.truth.par
+    output = ob.entry_point(cl.plant_output, (sc.plant_tag, tpar, xs[0, :nv].copy(), xs[0, nv:2 * nv].copy(),
                                               y, ydot, f, binv))
     for k in range(ts.size):
         tk, x = ts[k], xs[k]
         margin = rhs(tk, x, dX)
         cl.reference_eval(sc.reference, tk, yd, yd1, yd2)
         # The true output of the simulated plant (the law saw the measured one).
-        output(sc.plant_tag, fixed[10], np.ascontiguousarray(x[:nv]), np.ascontiguousarray(x[nv:2 * nv]),
+        output(sc.plant_tag, tpar, np.ascontiguousarray(x[:nv]), np.ascontiguousarray(x[nv:2 * nv]),
                y, ydot, f, binv)
-        band = sg[-1]
+        band = sg[-1] if sc.has_band else math.inf
         e = y - yd
         if margin > 0:
-            cl.metrics_update(per, glob, tk, weights[k], e, band, _rho_T(sc), u, u_prev, t_final)
+            cl.metrics_update(per, glob, tk, weights[k], e, band, sc.rho_T, u, u_prev, t_final)
         if is_log[k]:
             row = rows[r]
             cl.forces_eval(sc.forces.bias, sc.forces.steps, sc.forces.tones, tk, dist)
@@ -519,8 +519,9 @@ def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev,
             row[cols["yd"]], row[cols["yd_dot"]], row[cols["yd_ddot"]] = yd, yd1, yd2
             row[cols["y"]], row[cols["y_dot"]] = y, ydot
             row[cols["e"]], row[cols["e_dot"]] = e, ydot - yd1
-            row[cols["rho"]] = band
-            row[cols["margin"]] = band - np.abs(e)
+            if sc.has_band:  # else NaN, as the rows start: a law without a band logs none
+                row[cols["rho"]] = band
+                row[cols["margin"]] = band - np.abs(e)
             row[cols["u"]] = u
             row[cols["disturbance"]] = dist
             row[cols["z"]] = x[2 * nv:]
@@ -537,7 +538,7 @@ def finalize_metrics(per, glob, t_end, sc: Scenario, wall: float, steps: int, ba
         last_out = per[i, cl.M_LAST_OUT]
         settled.append(None if last_out >= t_end - 1.5 * sc.control_period and t_end > 0 else max(last_out, 0.0))
     first = glob[cl.G_FIRST_VIOL]
-    return {
+    out = {
         "constraint": {
             "violations": per[:, cl.M_VIOL_N].astype(int).tolist(),
             "violation_time": per[:, cl.M_VIOL_T].tolist(),
@@ -556,3 +557,7 @@ def finalize_metrics(per, glob, t_end, sc: Scenario, wall: float, steps: int, ba
         "steps_kind": "physics steps" if backend == "engine" else "rhs evaluations",
         "samples": int(glob[cl.G_N]),
     }
+    if not sc.has_band:  # no band, no band metrics: absent, not zero (controllers/contract.py)
+        for name in BAND_METRICS:
+            del out[name]
+    return out

@@ -29,6 +29,7 @@ import numpy as np
 
 from el_harness import controllers
 from el_harness import models
+from el_harness.controllers import contract
 from el_harness.models import contract as model_contract
 from el_harness.sim import disturbances
 from el_harness.errors import InputError, InvalidParameter
@@ -180,6 +181,21 @@ class Scenario:
     def plant_tag(self) -> tuple:
         """What the compiled loops dispatch the plant on (``models.tag``)."""
         return models.tag(models.get(self.model))
+
+    @property
+    def has_band(self) -> bool:
+        """Whether the law reports a performance band ρ(t) (``controllers.contract.has_band``)."""
+        return contract.has_band(self.law)
+
+    @property
+    def rho_T(self) -> float:
+        """The band's steady-state bound ρ_T; inf for a law without a band (nothing settles into it)."""
+        return float(self.law_params.rho_T) if self.has_band else math.inf
+
+    @property
+    def t_final(self) -> float:
+        """Start of the final-error window: the last tenth of the duration [s]."""
+        return 0.9 * self.duration
 
     @property
     def steps_per_control(self) -> int:

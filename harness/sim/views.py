@@ -1,4 +1,5 @@
-"""Borrowed array views for compiled hot loops: ``borrow(a)``, ``row(a, s)`` and ``head(a, s, n)``.
+"""Borrowed array views for compiled hot loops: ``borrow(a)``, ``borrow_all(bundle)``, ``row(a, s)``
+and ``head(a, s, n)``.
 
 In numba, ``a[s]`` and ``a[s, :n]`` build a new array that holds a reference on ``a``'s
 memory: an atomic increment when it is made and an atomic decrement when it dies. The
@@ -22,7 +23,7 @@ from __future__ import annotations
 
 from numba import types
 from numba.core import cgutils
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 from numba.np.arrayobj import make_array, populate_array
 
 
@@ -101,3 +102,21 @@ def head(typingctx, arr, index, count):
         return _view(context, builder, signature.args[0], signature.return_type, args[0], i, n)
 
     return sig, codegen
+
+
+def borrow_all(bundle):
+    """``bundle`` (a named tuple, nested ones included) with every array a borrowed view."""
+    raise NotImplementedError  # compiled code only (the overload below)
+
+
+@overload(borrow_all, inline="never", jit_options={"forceinline": True})
+def _borrow_all(bundle):
+    if isinstance(bundle, types.Array):
+        return lambda bundle: borrow(bundle)
+    if not isinstance(bundle, types.BaseNamedTuple):
+        return lambda bundle: bundle
+    cls = bundle.instance_class
+    fields = ", ".join(f"borrow_all(bundle.{f})" for f in bundle.fields)
+    namespace = {"cls": cls, "borrow_all": borrow_all}
+    exec(f"def impl(bundle):\n    return cls({fields})\n", namespace)  # noqa: S102 (our own text)
+    return namespace["impl"]

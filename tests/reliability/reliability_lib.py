@@ -1108,13 +1108,10 @@ def oracle_engine(sc, max_steps: int | None = None, after_guard: int = 100) -> d
     h, K = sc.timestep, sc.steps_per_control
     n_total = sc.physics_steps if max_steps is None else max_steps
     z = sc.law.initial_state(ny).astype(float)
-    meas, y, ydot = np.empty(2 * nv), np.empty(ny), np.empty(ny)
-    yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny)
-    u, zdot = np.empty(nu), np.empty(z.shape[0])
-    nom = cl.nominal_scratch(nv, nu, ny, runner.actuation(nominal))
-    sg = np.empty(runner.layout_for(sc, true).nsig)
+    w = cl.work_scratch(runner.actuation(nominal), ny, z.shape[0], runner.layout_for(sc, true).nsig)
+    u, zdot = w.out.u, w.out.zdot
+    ctl = runner.controller_of(sc, nominal)
     dist = np.empty(nv)
-    lpar, mpar = sc.law_params.as_array(ny), nominal.params.as_array()
     first = {k: None for k in ("guard", "nonfinite_u", "boundary", "nonfinite_state", "warning", "time")}
     umax_seen = 0.0
     for step in range(n_total):
@@ -1122,9 +1119,7 @@ def oracle_engine(sc, max_steps: int | None = None, after_guard: int = 100) -> d
         cl.forces_eval(sc.forces.bias, sc.forces.steps, sc.forces.tones, t, dist)
         data.qfrc_applied[:] = dist
         if step % K == 0:
-            margin = cl.controller_eval(sc.plant_tag, mpar, sc.law_tag, lpar, sc.reference,
-                                        sc.noise, sc.u_max, t, data.qpos, data.qvel, z, meas, y, ydot,
-                                        yd, yd1, yd2, nom, u, zdot, sg)
+            margin = cl.controller_eval(ctl, t, data.qpos, data.qvel, z, w)
             if margin <= 0 and first["boundary"] is None:
                 first["boundary"] = step
             if not (np.all(np.isfinite(u)) and np.all(np.isfinite(zdot))) and first["nonfinite_u"] is None:
