@@ -6,7 +6,7 @@ The law's own bundles (``Measured``, ``Reference``, ``Nominal``, ``LawOut``) are
 contract's, in ``el_harness.controllers.contract``. Who builds which:
 
 - ``runner`` builds ``Engine``, ``Controller``, ``Truth``, ``Forces``, ``Loop``, ``State`` and
-  ``Rows`` for a run (``engine_backend.run_block`` and ``ode_backend.rhs``);
+  ``Rows`` for a run (``engine_backend.run_block``, ``ode_backend.rhs_engine`` and ``rhs_analytic``);
 - the loops build ``Work``, ``TrueOut``, ``Dynamics`` and ``Sample`` from their own scratch;
 - ``batch_backend`` has its own per-batch bundles, with a simulation axis first.
 

@@ -23,27 +23,27 @@ from numba import njit
 from el_harness.controllers.contract import LawOut
 from el_harness.sim import bundles, capi
 from el_harness.sim import closedloop as cl
+from el_harness.sim.views import borrow, borrow_all
 
 ANALYTIC, ENGINE = 0, 1
 
 
 class Fixed(NamedTuple):
-    """A run's arguments of ``rhs`` that do not change between evaluations."""
+    """A run's arguments of the right-hand side that do not change between evaluations."""
 
     eng: bundles.Engine
+    """The MuJoCo model and data (``ENGINE``: its forward dynamics give q̈)."""
     ctl: bundles.Controller
     truth: bundles.Truth
+    """The simulated plant (``ANALYTIC``: its analytic dynamics give q̈)."""
     forces: bundles.Forces
     u_guard: float
 
 
-@njit(cache=True, error_model="numpy")
-def rhs(kind, t, X, dX, eng, ctl, truth, forces, u_guard, u, sg):
-    """dX for X = [q, q̇, z]; returns the law's margin. u and sg receive the input and signals.
-
-    The bundles are ``el_harness.sim.bundles``': ``eng`` the MuJoCo model and data (``ENGINE``
-    kind: its forward dynamics give q̈), ``ctl`` the controller, ``truth`` the simulated plant
-    (``ANALYTIC`` kind: its analytic dynamics give q̈), ``forces`` the disturbance.
+@njit(cache=True, inline="always", error_model="numpy")
+def _control(ctl, forces, u_guard, t, X, dX, u, sg, dist):
+    """The controller's part of dX: ż, q̇, D(t) into ``dist``; returns (margin, whether the
+    plant's q̈ is still to be computed).
 
     An input beyond the divergence guard (or non-finite) gives dX = NaN without calling the
     engine: MuJoCo would warn and zero the actuator force, a silently wrong derivative. The
@@ -51,70 +51,100 @@ def rhs(kind, t, X, dX, eng, ctl, truth, forces, u_guard, u, sg):
     """
     nv = ctl.act.shape[0]
     ny = ctl.ref.shape[0]
-    q = X[:nv]
-    qvel = X[nv:2 * nv]
     z = X[2 * nv:]
-    # The controller's scratch: allocated here, as passing a bundle of scratch arrays in cost
-    # more per call (each array is unboxed at every evaluation from Python).
     w = cl.new_work(ctl.act, ny, LawOut(u, np.empty(z.shape[0]), sg))
-    margin = cl.controller_eval(ctl, t, q, qvel, z, w)
+    margin = cl.controller_eval(ctl, t, X[:nv], X[nv:2 * nv], z, w)
     if margin <= 0.0:
         for j in range(dX.shape[0]):
             dX[j] = 0.0
-        return margin
+        return margin, False
     for a in range(u.shape[0]):
         if not abs(u[a]) <= u_guard:
             for j in range(dX.shape[0]):
                 dX[j] = np.nan
-            return margin
-    dist = np.empty(nv)
+            return margin, False
     cl.forces_eval(forces.bias, forces.steps, forces.tones, t, dist)
     for j in range(nv):
-        dX[j] = qvel[j]
-    if kind == ENGINE:
-        for j in range(nv):
-            eng.qpos[j] = q[j]
-            eng.qvel[j] = qvel[j]
-            eng.applied[j] = dist[j]
-        for a in range(u.shape[0]):
-            eng.ctrl[a] = u[a]
-        capi.call2(eng.forward, eng.model, eng.data)
-        for j in range(nv):
-            dX[nv + j] = eng.qacc[j]
-    else:
-        M = np.empty((nv, nv))
-        c = np.empty(nv)
-        g = np.empty(nv)
-        p = np.empty(nv)
-        cl.plant_dynamics(ctl.plant, truth.par, q, qvel, M, c, g, p)
-        rhs_f = np.empty(nv)
-        act = truth.act
-        for j in range(nv):
-            acc = dist[j] - c[j] - g[j] + p[j]
-            for a in range(u.shape[0]):
-                acc += act[j, a] * u[a]
-            rhs_f[j] = acc
-        qacc = np.linalg.solve(M, rhs_f)
-        for j in range(nv):
-            dX[nv + j] = qacc[j]
+        dX[j] = X[nv + j]
     for j in range(z.shape[0]):
         dX[2 * nv + j] = w.out.zdot[j]
+    return margin, True
+
+
+# Two right-hand sides, so each unboxes only the bundles it reads at every evaluation from
+# Python (the analytic one no MuJoCo arrays). X = [q, q̇, z]; each returns the law's margin,
+# and u and sg receive the input and the law's signals. The arguments are borrowed
+# (el_harness.sim.views): the caller holds them for the call.
+
+@njit(cache=True, error_model="numpy")
+def rhs_analytic(t, X, dX, ctl, truth, forces, u_guard, u, sg):
+    """dX with the simulated plant's analytic dynamics (``truth``) giving q̈."""
+    ctl, truth, forces = borrow_all(ctl), borrow_all(truth), borrow_all(forces)
+    X, dX, u, sg = borrow(X), borrow(dX), borrow(u), borrow(sg)
+    nv = ctl.act.shape[0]
+    dist = np.empty(nv)
+    margin, go = _control(ctl, forces, u_guard, t, X, dX, u, sg, dist)
+    if not go:
+        return margin
+    q, qvel = X[:nv], X[nv:2 * nv]
+    M = np.empty((nv, nv))
+    c = np.empty(nv)
+    g = np.empty(nv)
+    p = np.empty(nv)
+    cl.plant_dynamics(ctl.plant, truth.par, q, qvel, M, c, g, p)
+    rhs_f = np.empty(nv)
+    act = truth.act
+    for j in range(nv):
+        acc = dist[j] - c[j] - g[j] + p[j]
+        for a in range(u.shape[0]):
+            acc += act[j, a] * u[a]
+        rhs_f[j] = acc
+    qacc = np.linalg.solve(M, rhs_f)
+    for j in range(nv):
+        dX[nv + j] = qacc[j]
+    return margin
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_engine(t, X, dX, eng, ctl, forces, u_guard, u, sg):
+    """dX with MuJoCo's forward dynamics (``eng``, ``mj_forward``) giving q̈."""
+    eng, ctl, forces = borrow_all(eng), borrow_all(ctl), borrow_all(forces)
+    X, dX, u, sg = borrow(X), borrow(dX), borrow(u), borrow(sg)
+    nv = ctl.act.shape[0]
+    dist = np.empty(nv)
+    margin, go = _control(ctl, forces, u_guard, t, X, dX, u, sg, dist)
+    if not go:
+        return margin
+    for j in range(nv):
+        eng.qpos[j] = X[j]
+        eng.qvel[j] = X[nv + j]
+        eng.applied[j] = dist[j]
+    for a in range(u.shape[0]):
+        eng.ctrl[a] = u[a]
+    capi.call2(eng.forward, eng.model, eng.data)
+    for j in range(nv):
+        dX[nv + j] = eng.qacc[j]
     return margin
 
 
 def bind(kind: int, fixed: Fixed, u: np.ndarray, sg: np.ndarray, n: int):
-    """``rhs`` with one run's fixed arguments, as ``call(t, X, dX) -> margin``.
+    """The right-hand side of ``kind`` (``ANALYTIC`` or ``ENGINE``) with one run's fixed
+    arguments, as ``call(t, X, dX) -> margin``.
 
     Calls the compiled entry point for those arguments' types directly: numba's per-call type
     resolution would type the plant's and the law's tags (named tuples, outside its C fast
-    path) at every evaluation, 0.5 µs each, and the solver evaluates the right-hand side from
-    Python tens of thousands of times per run. ``X`` and ``dX`` must be what the signature
-    says, float64, 1-D, C-contiguous (``call`` makes ``X`` so; ``dX`` is the caller's).
+    path) at every evaluation, and the solver evaluates the right-hand side from Python tens
+    of thousands of times per run. ``X`` and ``dX`` must be what the signature says, float64,
+    1-D, C-contiguous (``call`` makes ``X`` so; ``dX`` is the caller's).
     """
-    entry = entry_point(rhs, (kind, 0.0, np.zeros(n), np.zeros(n), *fixed, u, sg))
+    if kind == ENGINE:
+        fn, args = rhs_engine, (fixed.eng, fixed.ctl, fixed.forces, float(fixed.u_guard), u, sg)
+    else:
+        fn, args = rhs_analytic, (fixed.ctl, fixed.truth, fixed.forces, float(fixed.u_guard), u, sg)
+    entry = entry_point(fn, (0.0, np.zeros(n), np.zeros(n), *args))
 
     def call(t, X, dX):
-        return entry(kind, float(t), np.ascontiguousarray(X, dtype=np.float64), dX, *fixed, u, sg)
+        return entry(float(t), np.ascontiguousarray(X, dtype=np.float64), dX, *args)
 
     return call
 
