@@ -15,6 +15,7 @@ import os
 import sys
 
 from el_harness import signals
+from el_harness.progress import Progress
 from el_harness.errors import HarnessError, InputError, OutputError
 
 
@@ -79,6 +80,18 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--no-accuracy", action="store_true", help="skip the integrator accuracy study")
     v.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
     v.set_defaults(func=cmd_validate)
+
+    cp = sub.add_parser("compile", help="compile the loops scenarios run, ahead of their first run",
+                        description="Compile (or load from numba's cache) the compiled loops the given "
+                                    "scenarios run on the given backends, so that their first run does not "
+                                    "wait for numba. Each (plant, law) pair is compiled once per backend; "
+                                    "the README's set-up runs this for the built-in scenarios.")
+    cp.add_argument("scenarios", nargs="*", metavar="scenario",
+                    help="registered names or TOML files (default: every registered scenario)")
+    cp.add_argument("--backend", action="append", dest="backends", metavar="BACKEND",
+                    help="engine, engine-ode or analytic; repeatable (default: engine)")
+    cp.add_argument("--jobs", type=_positive_int, default=None, help="processes (default: one per CPU)")
+    cp.set_defaults(func=cmd_compile)
 
     ls = sub.add_parser("list", help="list the registered scenarios")
     ls.add_argument("--json", action="store_true")
@@ -245,11 +258,8 @@ def cmd_reproduce(args) -> int:
     from el_harness.safeout import output_dir
 
     out_dir = output_dir(args.out)
-    update, done = _progress_printer()
-    try:
-        data = reproduce.reproduce(out_dir, quick=args.quick, workers=args.workers, progress=update)
-    finally:
-        done()
+    with Progress(f"reproduce ({'quick' if args.quick else 'full'})") as bar:
+        data = reproduce.reproduce(out_dir, quick=args.quick, workers=args.workers, progress=bar)
     failed = [r for r in data["runs"] if r["status"] == "error"]
     if args.json:
         print(json.dumps(data, indent=2, default=_json_default))
@@ -286,6 +296,15 @@ def cmd_recover(args) -> int:
     return 0
 
 
+def cmd_compile(args) -> int:
+    from el_harness.sim import compile_ahead
+
+    done = compile_ahead.compile_scenarios(args.scenarios or None, args.backends or ["engine"], args.jobs)
+    for line in done:
+        print(line)
+    return 0
+
+
 def cmd_list(args) -> int:
     from el_harness.sim import scenario
 
@@ -302,31 +321,6 @@ def cmd_list(args) -> int:
         for r in rows:
             print(f"{r['name']:<{width}}  {r['description']}")
     return 0
-
-
-def _progress_printer():
-    """A one-line progress bar on stderr, only on a terminal and only after 2 s."""
-    import time
-
-    if not sys.stderr.isatty():
-        return None, lambda: None
-    start = time.monotonic()
-    shown = [False]
-
-    def update(frac):
-        if time.monotonic() - start < 2.0:
-            return
-        shown[0] = True
-        n = int(40 * min(max(frac, 0.0), 1.0))
-        sys.stderr.write(f"\r[{'#' * n}{'.' * (40 - n)}] {100 * frac:5.1f}%")
-        sys.stderr.flush()
-
-    def done():
-        if shown[0]:
-            sys.stderr.write("\r" + " " * 60 + "\r")
-            sys.stderr.flush()
-
-    return update, done
 
 
 def cmd_run(args) -> int:
@@ -348,7 +342,8 @@ def cmd_run(args) -> int:
     if args.find_max_period:
         from el_harness.sim import periods
 
-        res = periods.find_max_period(sc, *(args.period_bounds or periods.DEFAULT_BOUNDS))
+        with Progress(f"{sc.name}: largest stable control period") as bar:
+            res = periods.find_max_period(sc, *(args.period_bounds or periods.DEFAULT_BOUNDS), progress=bar)
         if args.json:
             print(json.dumps(res, indent=2, default=_json_default))
         elif res["max_stable_period"] is None:
@@ -362,11 +357,9 @@ def cmd_run(args) -> int:
                   f"(first unstable {res['min_unstable_period']:.3g} s, {res['probes']} probes, "
                   f"integrator {res['integrator']}, horizon {res['duration']:g} s)")
         return 0 if res["max_stable_period"] is not None else 1
-    update, done = _progress_printer()
-    try:
-        result = runner.run(sc, args.backend, progress=update, out_dir=args.out)
-    finally:
-        done()
+    with Progress(f"{sc.name} on {args.backend}") as bar:
+        result = runner.run(sc, args.backend, out_dir=args.out,
+                            progress=lambda f: bar(f, f"{f * sc.duration:.4g} of {sc.duration:g} s simulated"))
     if args.json:
         print(json.dumps(result.to_json(), indent=2, default=_json_default))
     else:
@@ -391,7 +384,9 @@ def _format_run(r) -> str:
     lines += [f"  peak |u|           {m['peak_abs_u']:.4g}",
               f"  control energy     {m['control_energy']:.4g}",
               f"  total variation u  {m['total_variation_u']:.4g}",
-              f"  wall time          {m['wall_time']:.3g} s ({m['steps_per_second']:.4g} {m['steps_kind']}/s)",
+              f"  wall time          {m['wall_time']:.3g} s ({m['steps_per_second']:.4g} {m['steps_kind']}/s)"
+              + (f", compiling {m['compile_time']:.3g} s more (once: cached for later runs)"
+                 if m.get("compile_time", 0) >= 0.5 else ""),
               f"  final state        {r.final_state}"]
     if r.log:
         lines.append(f"  log                {r.log}")

@@ -86,7 +86,7 @@ def version_differences(recorded: dict, keys=VERSION_KEYS) -> dict:
 
 VOLATILE_RUN_KEYS = ("wall_time", "pid")
 """Run-record entries that differ between two runs of the same scenario (not results)."""
-VOLATILE_METRICS = ("wall_time", "steps_per_second")
+VOLATILE_METRICS = ("wall_time", "steps_per_second", "compile_time")
 """Metrics that measure the machine, not the run."""
 LEGACY_RUN_KEYS = {"seed": "simulation.seed was removed from scenarios; it never had an effect (each "
                              "disturbance component has its own seed)"}

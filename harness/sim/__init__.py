@@ -11,7 +11,10 @@ its twin), ``runner`` (one run, logged), ``engine_backend`` / ``ode_backend`` /
 ``views`` (borrowed array views for compiled code).
 """
 
+from el_harness import _compiling
 from el_harness._exports import lazy
+
+_compiling.install()  # a line on stderr while numba compiles a loop
 
 __getattr__, __dir__, __all__ = lazy(__name__, {
     "Scenario": "scenario", "load": "scenario", "resolve": "scenario",

@@ -44,7 +44,7 @@ import numpy as np
 from numba import njit, objmode
 from numba.core.errors import NumbaWarning
 
-from el_harness import models
+from el_harness import _compiling, models
 from el_harness.controllers.contract import LawOut, Nominal, Reference
 from el_harness.controllers.kernels import law_time
 from el_harness.sim import closedloop as cl
@@ -559,11 +559,11 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
             if sc.log_enabled and log_files[s] is not None:
                 true_like = types.SimpleNamespace(xml=plants.true_xml(s))
                 sinks[s] = runlog.RunLog(Path(log_files[s]), sc, "engine", layout, true_like, nominal)
-        t0 = time.perf_counter()
+        t0, compiled0 = time.perf_counter(), _compiling.total()
         with runner.Interrupt() as intr, capi.engine_timers_off():
             blocks, flags = _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_records, intr,
                                   errors)
-        wall = time.perf_counter() - t0
+        wall = time.perf_counter() - t0 - (_compiling.total() - compiled0)  # compiling is not the runs' speed
     except BaseException as exc:
         for sink in sinks:
             if sink is not None:

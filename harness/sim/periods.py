@@ -27,6 +27,11 @@ DEFAULT_BOUNDS = (1e-7, 1e-2)
 
 
 def stable(sc: Scenario, h: float) -> tuple[bool, str]:
+    """Whether the scenario completes at timestep = control period = h, and how it ended."""
+    return _stable(sc, h)
+
+
+def _stable(sc: Scenario, h: float) -> tuple[bool, str]:
     _check_horizon(sc, h)
     probe = dataclasses.replace(sc, timestep=h, control_period=h, log_enabled=False)
     result = runner.run(probe, "engine")
@@ -42,12 +47,24 @@ def _check_horizon(sc: Scenario, h: float) -> None:
                          f"--period-bounds")
 
 
-def find_max_period(sc: Scenario, low: float, high: float) -> dict:
-    """Bisects in log-space between ``low`` (must be stable) and ``high`` (must be unstable)."""
+def find_max_period(sc: Scenario, low: float, high: float, progress=None) -> dict:
+    """Bisects in log-space between ``low`` (must be stable) and ``high`` (must be unstable).
+
+    ``progress(fraction, detail)``, if given, after each probe (the fraction of the probes a
+    full bisection takes)."""
     if not (0 < low < high) or not math.isfinite(high):
         raise InputError(f"period bounds must satisfy 0 < low < high, got {low!r}, {high!r}")
     _check_horizon(sc, high)  # the longest period any probe uses
+    expected = 2 + max(0, math.ceil(math.log2(math.log(high / low) / math.log(RESOLUTION))))
     probes = []
+
+    def stable(sc_, h):
+        out = _stable(sc_, h)
+        if progress:
+            progress(min(1.0, (len(probes) + 1) / expected), f"probe {len(probes) + 1} of ~{expected}: "
+                                                              f"{h:.3g} s {'stable' if out[0] else 'unstable'}")
+        return out
+
     ok_high, why = stable(sc, high)
     probes.append({"period": high, "stable": ok_high, "outcome": why})
     if ok_high:

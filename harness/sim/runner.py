@@ -34,6 +34,8 @@ import mujoco
 import numpy as np
 from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
 
+from el_harness import _compiling
+from el_harness.controllers import contract
 from el_harness.sim import bundles, capi
 from el_harness.sim import closedloop as cl
 from el_harness.log import runlog
@@ -173,6 +175,7 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
         raise InputError(f"unknown backend {backend!r} (known: {', '.join(BACKENDS)})")
     if backend != "analytic":
         capi.require_jit(f"the {backend} backend")
+    compiled0 = _compiling.total()
     nominal, true = plants(sc, mjcf_xml, nominal_xml)
     layout = layout_for(sc, true)
     y0 = _initial_error(sc, nominal)
@@ -181,7 +184,7 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
     if sc.log_enabled:
         path = Path(log_file) if log_file else runlog.log_path(Path(out_dir) if out_dir else runlog.default_dir(), sc.name, backend)
         sink = runlog.RunLog(path, sc, backend, layout, true, nominal)
-    t0 = time.perf_counter()
+    t0, compiled1 = time.perf_counter(), _compiling.total()
     try:
         with Interrupt() as intr, capi.engine_timers_off():
             if backend == "engine":
@@ -197,8 +200,11 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
         if sink is not None:
             sink.abort(exc)
         raise
-    wall = time.perf_counter() - t0
+    # A loop compiled on its first call is not the run's speed: its compile time is reported
+    # on its own.
+    wall = time.perf_counter() - t0 - (_compiling.total() - compiled1)
     result = assemble(sc, backend, layout, out, wall, y0)
+    result.metrics["compile_time"] = _compiling.total() - compiled0
     if sink is not None:
         result.log = str(sink.finish(result))
     return result
@@ -257,17 +263,36 @@ def _initial_error(sc: Scenario, plant: Plant) -> list:
 
 
 def check_start(sc: Scenario, plant: Plant) -> None:
-    """|e(0)| < ρ(0) and a law that is not already at its boundary, before any step."""
+    """|e(0)| < ρ(0) and a law that is not already at its boundary, before any step.
+
+    Evaluates the law as ``closedloop.controller_eval`` does at t = 0, from Python with the
+    plant's and the law's own kernels: a compiled controller here would be one more
+    specialization per (plant, law) pair to compile before a first run.
+    """
     from el_harness.errors import InvalidParameter
 
-    ny = sc.ny
+    ny, nv, nu = sc.ny, plant.nv, plant.model.nu
+    par, lpar = plant.params.as_array(), sc.law_params.as_array(ny)
+    q, qvel = np.asarray(sc.qpos0, dtype=float), np.asarray(sc.qvel0, dtype=float)
+    meas = np.concatenate([q, qvel])
+    if sc.noise.shape[0]:
+        cl.tones_eval(sc.noise, 0.0, meas)
+        q, qvel = meas[:nv], meas[nv:]
+    y, ydot, f, binv = np.empty(ny), np.empty(ny), np.empty(ny), np.empty((nu, ny))
+    plant.module.output_kernel(par, q, qvel, y, ydot, f, binv)
+    M, c, g, p = np.full((nv, nv), np.nan), np.full(nv, np.nan), np.full(nv, np.nan), np.full(nv, np.nan)
+    if contract.option(sc.law, "USES_DYNAMICS"):
+        plant.module.dynamics_kernel(par, q, qvel, M, c, g, p)
+    ref = contract.Reference(np.empty(ny), np.empty(ny), np.empty(ny))
+    cl.reference_eval(sc.reference, 0.0, ref.yd, ref.yd1, ref.yd2)
     z = sc.law.initial_state(ny).astype(float)
-    w = cl.work_scratch(actuation(plant), ny, z.shape[0], sum(sc.law.signals(ny).values()))
-    margin = cl.controller_eval(controller_of(sc, plant), 0.0, sc.qpos0, sc.qvel0, z, w)
-    band = w.out.sg[-1]
-    e = np.abs(w.y - w.ref.yd)
-    if sc.law.NAME == "nfctsm" and np.any(e >= band):
-        raise InvalidParameter(f"initial error |e(0)| = {e.max():.4g} must be below rho(0) = {band:.4g} "
+    sg = np.empty(sum(sc.law.signals(ny).values()))
+    margin = sc.law.kernel(lpar, sc.law.time_terms(lpar, ny, 0.0), contract.Measured(q, qvel, y, ydot), ref,
+                           contract.Nominal(M, c, g, p, actuation(plant), f, binv), z,
+                           contract.LawOut(np.empty(nu), np.empty_like(z), sg))
+    e = np.abs(y - ref.yd)
+    if sc.law.NAME == "nfctsm" and np.any(e >= sg[-1]):
+        raise InvalidParameter(f"initial error |e(0)| = {e.max():.4g} must be below rho(0) = {sg[-1]:.4g} "
                                f"(raise controller.rho0)")
     if margin <= 0:
         raise InvalidParameter(f"{sc.law.NAME}: the initial state is outside the law's funnel "

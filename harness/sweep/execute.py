@@ -70,6 +70,7 @@ from el_harness import _numba_cache, safeout
 from el_harness.log import runlog
 from el_harness.sweep import spec as sweepspec, table as sweeptable  # noqa: E402
 from el_harness.errors import HarnessError, InputError  # noqa: E402
+from el_harness.progress import Progress  # noqa: E402
 
 MAX_ATTEMPTS = 3
 """Tries of a run whose worker process died (a crash that repeats is the run's, not bad luck)."""
@@ -707,14 +708,9 @@ def cli_main(args) -> int:
         sweepspec.check_workers(args.workers, "--workers")  # before reading anything: a typo is a typo
     spec = sweepspec.load(args.spec)
     out = Path(args.out) if args.out else default_out(spec)
-    update = None
-    if sys.stderr.isatty() and not args.json:
-        def update(done, total):
-            sys.stderr.write(f"\r{done}/{total} runs")
-            sys.stderr.flush()
-    summary = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler, progress=update)
-    if update:
-        sys.stderr.write("\r" + " " * 30 + "\r")
+    with Progress(f"sweep {Path(args.spec).name}") as bar:
+        summary = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
+                            progress=lambda done, total: bar(done / max(total, 1), f"{done} of {total} runs"))
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
