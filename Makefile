@@ -10,6 +10,9 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test,cluster,validate]'
+	# The engine loops of the built-in scenarios, compiled now rather than at a first run
+	# (README: the figures, and what is left to compile on first use).
+	$(BIN)/harness compile
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -43,18 +43,18 @@ class Progress:
     """``update(fraction, detail)`` (or call it) as work proceeds; ``close()``, or the end of
     the ``with`` block, when it is done."""
 
-    def __init__(self, what: str, stream=None, *, tty: bool | None = None, interval: float = INTERVAL_S):
+    def __init__(self, what: str, stream=None, *, tty: bool | None = None, interval: float | None = None):
         self.what = what
         self.stream = stream if stream is not None else sys.stderr
         self.tty = self.stream.isatty() if tty is None else tty
-        self.interval = interval
+        self.interval = INTERVAL_S if interval is None else interval
         self.t0 = time.monotonic()
         self.compiled0 = _compiling.total()
         self.fraction, self.detail = 0.0, ""
         self._lock = threading.Lock()
         self._last_draw = -1.0
         self._drawn = 0
-        self._next_line = self.t0 + interval
+        self._next_line = self.t0 + self.interval
         self._stop = threading.Event()
         self._ticker = threading.Thread(target=self._tick, daemon=True)
         self._ticker.start()

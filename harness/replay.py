@@ -16,6 +16,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import re
 import tempfile
 from pathlib import Path
 
@@ -84,6 +85,8 @@ def version_differences(recorded: dict, keys=VERSION_KEYS) -> dict:
     return {k: (recorded.get(k), now.get(k)) for k in keys if recorded.get(k) != now.get(k)}
 
 
+EXTREMES_FIELD = re.compile(r"(min|max)_\w+")
+"""A channel field holding extremes (log format 3 on)."""
 VOLATILE_RUN_KEYS = ("wall_time", "pid")
 """Run-record entries that differ between two runs of the same scenario (not results)."""
 VOLATILE_METRICS = ("wall_time", "steps_per_second", "compile_time")
@@ -230,7 +233,7 @@ def verify(path) -> dict:
         fresh = read_log(fresh_path)
     cmp = _Comparison(0.0 if not diffs else CROSS_VERSION_TOLERANCE)
     fmt = rec.get("log_format", 1)
-    if fmt not in (1, runlog.LOG_FORMAT) or isinstance(fmt, bool):
+    if fmt not in range(1, runlog.LOG_FORMAT + 1) or isinstance(fmt, bool):
         cmp.problems.append(f"scenario.log_format {_short(fmt)}: not a log format this harness reads "
                             f"(1 to {runlog.LOG_FORMAT})")
     scenario_keys = {"name", "backend", "config"} | ({"log_format"} if fmt != 1 else set())
@@ -252,7 +255,10 @@ def verify(path) -> dict:
             continue
         out = {}
         logged, new = data.channels[topic], fresh.channels[topic]
-        for f in ["t", *sorted(set(fresh.fields[topic]) | set(data.fields[topic]))]:
+        fresh_fields = set(fresh.fields[topic])
+        if isinstance(fmt, int) and fmt < 3:  # the extremes fields came with format 3
+            fresh_fields = {f for f in fresh_fields if not EXTREMES_FIELD.fullmatch(f) or f in data.fields[topic]}
+        for f in ["t", *sorted(fresh_fields | set(data.fields[topic]))]:
             if f not in logged:
                 cmp.problems.append(f"{topic}.{f}: missing from the log")
             elif f not in new:

@@ -8,7 +8,7 @@ import pytest
 from el_harness.sim import batch_backend, runner, scenario
 from el_harness.log import read_log
 
-TIMING = ("wall_time", "steps_per_second")  # measured, not computed: the only metrics allowed to differ
+TIMING = ("wall_time", "steps_per_second", "compile_time")  # measured, not computed: the only metrics allowed to differ
 
 
 def load(name, *sets, duration=0.02):

@@ -31,7 +31,8 @@ def test_analytic_and_engine_ode_agree(name):
     tol = 100 * (sc.rtol * np.abs(xa) + sc.atol)
     assert np.all(np.abs(xa - xe) <= tol), (xa, xe)
     assert a.records.shape == e.records.shape
-    assert np.all(np.isfinite(a.records[:, :-a.layout.nv]))  # all but the engine-only residual
+    res = a.layout.columns()["residual"]
+    assert np.all(np.isfinite(np.delete(a.records, np.r_[res], axis=1)))  # all but the engine-only residual
 
 
 @pytest.mark.parametrize("name", REGISTERED)

@@ -36,11 +36,24 @@ class Layout:
         for name, w in widths:
             out[name] = slice(k, k + w)
             k += w
+        # The extremes of every sampled column over the samples since the previous row: a
+        # block of minima and one of maxima, each mirroring columns q .. law_margin (the
+        # residual needs the engine's q̈, which only a logged row evaluates).
+        n = out["residual"].start - 1
+        for prefix, base in (("min", k), ("max", k + n)):
+            for name, w in widths[1:-1]:
+                c = out[name]
+                out[f"{prefix}_{name}"] = slice(base + c.start - 1, base + c.stop - 1)
         return out
 
     @property
+    def n_extremes(self) -> int:
+        """Width of each extremes block (columns q .. law_margin)."""
+        return self.columns()["residual"].start - 1
+
+    @property
     def width(self) -> int:
-        return list(self.columns().values())[-1].stop
+        return max(c.stop for c in self.columns().values())
 
     # MCAP channels: topic -> {field: (column name, sub-slice or None)}
     def channels(self) -> dict[str, dict[str, tuple]]:
@@ -62,10 +75,17 @@ class Layout:
         tracking = {"y": ("y", None), "e": ("e", None), "e_dot": ("e_dot", None)}
         if "band" in self.signals:  # a law without a band logs no ρ or margin (their columns stay NaN)
             tracking.update(rho=("rho", None), margin=("margin", None))
-        return {
+        channels = {
             "/state": {"q": ("q", None), "qvel": ("qvel", None)},
             "/reference": {"yd": ("yd", None), "yd_dot": ("yd_dot", None), "yd_ddot": ("yd_ddot", None)},
             "/tracking": tracking,
             "/control": {"u": ("u", None), "disturbance": ("disturbance", None)},
             "/internals": internals,
         }
+        # Beside each field, its extremes since the previous message (log format 3): one
+        # Foxglove path per bound plots the envelope a decimated channel would hide.
+        for fields in channels.values():
+            for f, (c, sub) in list(fields.items()):
+                fields[f"min_{f}"] = (f"min_{c}", sub)
+                fields[f"max_{f}"] = (f"max_{c}", sub)
+        return channels

@@ -39,11 +39,12 @@ def default_dir() -> Path:
     return Path(os.environ.get("HARNESS_LOG_DIR", "logs"))
 
 
-LOG_FORMAT = 2
+LOG_FORMAT = 3
 """What a log's records hold (``replay.verify`` reads each format by its own rules). 1 (no
 ``log_format`` entry): run records with ``seed``; 2: run records with ``duration`` and
 ``notes`` instead, a run record also for a run that raised, ``log_format`` in the scenario
-record."""
+record; 3: beside every field of a data channel, ``min_<field>`` and ``max_<field>``, its
+extremes over the samples since the previous message (``el_harness.log.layout``)."""
 FLUSH_INTERVAL = 0.5  # s of sim time: a SIGKILL loses at most this much
 
 

@@ -188,6 +188,8 @@ class Fixed(NamedTuple):
     h: float
     K: int
     log_every: int
+    cols: bundles.Columns
+    """Where each quantity sits in a row (``el_harness.log.layout``)."""
 
 
 class Work(NamedTuple):
@@ -211,6 +213,10 @@ class Work(NamedTuple):
     ydt: np.ndarray
     ft: np.ndarray
     binvt: np.ndarray
+    cur: np.ndarray
+    """(nsim, layout width) the sampled columns of the last control tick."""
+    ext: np.ndarray
+    """(nsim, 2, n) the extremes since each simulation's previous row (``engine_backend.new_extremes``)."""
 
 
 class Log(NamedTuple):
@@ -218,7 +224,6 @@ class Log(NamedTuple):
 
     buf: np.ndarray
     """(nsim, rows per block, layout width)."""
-    cols: bundles.Columns
     rows: np.ndarray
     """int64 (nsim,) rows written so far in this block, advanced by ``log_rows``."""
 
@@ -334,6 +339,9 @@ def pre_step(step, what, run, bound, fixed, state, work, ids, n_ids):
                     running[s] = 0
                     continue
                 eb.true_error(fixed.plant, truth, row(qpos, s), row(qvel, s), w, tr)
+                cur_s = row(work.cur, s)
+                eb.sample_row(cur_s, fixed.cols, law, t, row(qpos, s), row(qvel, s), dist_s, w, tr, row(z, s), m)
+                eb.extremes_update(cur_s, fixed.cols, row(work.ext, s))
                 cl.metrics_update(row(state.per, s), row(state.glob, s), t, K * h, tr.e, band, fixed.rho_T[s], u_s,
                                   row(state.u_prev, s), fixed.t_final[s])
                 for a in range(nu):
@@ -360,18 +368,21 @@ def log_rows(step, run, bound, fixed, state, work, log):
     nu = state.u.shape[1]
     t = step * h
     dyn = Dynamics(np.empty((nv, nv)), np.empty(nv), np.empty(nv), np.empty(nv))
-    # log_row reads the reference, u and the signals of Work; the nominal terms stay unread.
+    # The true plant's bundle only is read here; the nominal terms stay unread.
     nom = Nominal(np.empty((nv, nv)), np.empty(nv), np.empty(nv), np.empty(nv), fixed.act, np.empty(ny),
                   np.empty((nu, ny)))
-    rows, buf = log.rows, log.buf
+    rows, buf, cols = log.rows, log.buf, fixed.cols
     for s in range(nsim):
         if running[s] == 0:
             continue
         if rows[s] < buf.shape[1]:
-            ctl, w, truth, tr = _sim(fixed, work, state, s, nom)
+            _, _, truth, _ = _sim(fixed, work, state, s, nom)
+            rec, cur = buf[s, rows[s]], row(work.cur, s)
+            for j in range(rec.shape[0]):
+                rec[j] = cur[j]
             at = Sample(t, row(qpos, s), row(qvel, s), row(qacc, s), row(actuator, s), row(work.dist, s))
-            eb.log_row(buf[s, rows[s]], log.cols, fixed.law, fixed.plant, truth, at, w, tr, row(z, s),
-                       work.margin[s], dyn)
+            eb.residual(rec, cols, fixed.plant, truth, at, dyn)
+            eb.extremes_flush(rec, cols, row(work.ext, s))
             rows[s] += 1
         for j in range(nz):
             z[s, j] += K * h * work.zdot[s, j]
@@ -535,7 +546,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
                   np.array([sc.t_final for sc in scenarios]),
                   np.array([sc.rho_T for sc in scenarios]), true_out, _groups(fixed_ref),
                   _groups(lpars[:, lo:hi]), runner.actuation(nominal), runner.actuation(base),
-                  float(sc0.timestep), int(sc0.steps_per_control), int(log_every))
+                  float(sc0.timestep), int(sc0.steps_per_control), int(log_every), runner.engine_columns(layout))
     nz = sc0.law.state_size(ny)
     metrics = [cl.new_metrics(ny) for _ in scenarios]
     state = bundles.State(np.stack([sc.law.initial_state(ny).astype(float) for sc in scenarios]),
@@ -545,7 +556,8 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
                 np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, nu, ny)),
                 np.empty((nsim, nz)), np.empty((nsim, layout.nsig)), np.empty(nsim), np.empty((nsim, nv)),
                 np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)), np.empty((nsim, ny)),
-                np.empty((nsim, nu, ny)))
+                np.empty((nsim, nu, ny)), np.empty((nsim, layout.width)),
+                np.stack([eb.new_extremes(layout.n_extremes)] * nsim))
     warn0 = batch.warning[:, :, 1].sum(axis=1).astype(np.int64)
     run = Run(np.ones(nsim, dtype=np.uint8), np.zeros(nsim, dtype=np.int64), np.zeros(nsim, dtype=np.int64), warn0,
               np.zeros(nsim))
@@ -563,7 +575,8 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
         with runner.Interrupt() as intr, capi.engine_timers_off():
             blocks, flags = _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_records, intr,
                                   errors)
-        wall = time.perf_counter() - t0 - (_compiling.total() - compiled0)  # compiling is not the runs' speed
+        compiled = _compiling.total() - compiled0
+        wall = time.perf_counter() - t0 - compiled  # compiling is not the runs' speed
     except BaseException as exc:
         for sink in sinks:
             if sink is not None:
@@ -596,6 +609,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
             fin = np.concatenate([np.full(2 * nv, np.nan), z[s]])
         out = (st, message, steps * h, steps, records, state.per[s], state.glob[s], fin)
         result = runner.assemble(sc, "engine", layout, out, wall / nsim, y0s[s])
+        result.metrics["compile_time"] = compiled / nsim  # each run's share, as its wall time
         if sinks[s] is not None:
             try:
                 result.log = str(sinks[s].finish(result))
@@ -612,7 +626,6 @@ def _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_record
     """Steps the batch block by block; returns each simulation's row blocks and interrupt flags."""
     n_total = sc0.physics_steps  # the last whole step not past the duration, as runner._run_engine
     block, _, rows_per_block = runner.engine_block(sc0)
-    cols = runner.engine_columns(layout)
     running = run.running
     nsim = running.shape[0]
     blocks = [[] for _ in range(nsim)]
@@ -627,7 +640,7 @@ def _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_record
             n = min(block, n_total - step)
             logbuf = np.empty((nsim, rows_per_block, layout.width))
             rows[:] = 0
-            n_running = run_steps(step, n, n_running, run, bound, fixed, state, work, Log(logbuf, cols, rows), ids)
+            n_running = run_steps(step, n, n_running, run, bound, fixed, state, work, Log(logbuf, rows), ids)
             step += n
             for s in range(nsim):
                 r = int(rows[s])

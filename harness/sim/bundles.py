@@ -144,6 +144,10 @@ class Columns(NamedTuple):
     sig: int
     law_margin: int
     residual: int
+    lo: int
+    """The minima of columns q .. law_margin since the previous row, in their order."""
+    hi: int
+    """Their maxima."""
 
 
 class Rows(NamedTuple):
@@ -204,5 +208,6 @@ class Sample(NamedTuple):
 
 def columns(starts: dict[str, int]) -> Columns:
     """``Columns`` from a layout's column starts by log name (``Layout.columns``)."""
-    names = {"yd1": "yd_dot", "yd2": "yd_ddot", "ydot": "y_dot", "edot": "e_dot", "dist": "disturbance"}
+    names = {"yd1": "yd_dot", "yd2": "yd_ddot", "ydot": "y_dot", "edot": "e_dot", "dist": "disturbance",
+             "lo": "min_q", "hi": "max_q"}
     return Columns(*(int(starts[names.get(f, f)]) for f in Columns._fields))

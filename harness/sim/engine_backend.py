@@ -81,25 +81,17 @@ def true_error(plant, truth, q, qvel, w, tr):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def log_row(rec, cols, law, plant, truth, at, w, tr, z, margin, dyn):
-    """One log row (columns ``cols``, a ``bundles.Columns``) at an engine state ``at``
-    (``bundles.Sample``, after ``mj_forward``), with the true analytic model's residual
-    M q̈ + C q̇ + G − passive − actuator − D at the engine's q̈ (``dyn``: scratch). A law without
-    a band logs NaN as ρ and margin (absent)."""
-    q, qvel = at.q, at.qvel
+def sample_row(rec, cols, law, t, q, qvel, dist, w, tr, z, margin):
+    """A row's sampled columns (``cols``, a ``bundles.Columns``) at a control tick: all but the
+    residual and the extremes. A law without a band logs NaN as ρ and margin (absent)."""
     nv = q.shape[0]
     sg = w.out.sg
     band = sg[sg.shape[0] - 1] if has_band(law) else np.nan
-    plant_dynamics(plant, truth.par, q, qvel, dyn.M, dyn.c, dyn.g, dyn.p)
-    rec[0] = at.t
+    rec[0] = t
     for j in range(nv):
         rec[cols.q + j] = q[j]
         rec[cols.qvel + j] = qvel[j]
-        rec[cols.dist + j] = at.dist[j]
-        acc = dyn.c[j] + dyn.g[j] - dyn.p[j] - at.actuator[j] - at.dist[j]
-        for l in range(nv):
-            acc += dyn.M[j, l] * at.qacc[l]
-        rec[cols.residual + j] = acc
+        rec[cols.dist + j] = dist[j]
     ref = w.ref
     for i in range(ref.yd.shape[0]):
         rec[cols.yd + i] = ref.yd[i]
@@ -121,6 +113,51 @@ def log_row(rec, cols, law, plant, truth, at, w, tr, z, margin, dyn):
     rec[cols.law_margin] = margin
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def residual(rec, cols, plant, truth, at, dyn):
+    """The true analytic model's residual M q̈ + C q̇ + G − passive − actuator − D at the
+    engine's q̈ (``at``, a ``bundles.Sample`` after ``mj_forward``; ``dyn``: scratch)."""
+    q, qvel = at.q, at.qvel
+    nv = q.shape[0]
+    plant_dynamics(plant, truth.par, q, qvel, dyn.M, dyn.c, dyn.g, dyn.p)
+    for j in range(nv):
+        acc = dyn.c[j] + dyn.g[j] - dyn.p[j] - at.actuator[j] - at.dist[j]
+        for l in range(nv):
+            acc += dyn.M[j, l] * at.qacc[l]
+        rec[cols.residual + j] = acc
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def extremes_update(rec, cols, ext):
+    """Folds a row's sampled columns into ``ext`` (2, n): minima and maxima since the last
+    logged row. A NaN sample makes that column's extremes NaN (the quantity was undefined)."""
+    lo, hi = ext[0], ext[1]
+    for k in range(lo.shape[0]):
+        v = rec[cols.q + k]
+        if v < lo[k] or v != v:
+            lo[k] = v
+        if v > hi[k] or v != v:
+            hi[k] = v
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def extremes_flush(rec, cols, ext):
+    """Writes ``ext`` into a logged row's extremes blocks and starts the next window."""
+    lo, hi = ext[0], ext[1]
+    for k in range(lo.shape[0]):
+        rec[cols.lo + k] = lo[k]
+        rec[cols.hi + k] = hi[k]
+        lo[k] = np.inf
+        hi[k] = -np.inf
+
+
+def new_extremes(n: int) -> np.ndarray:
+    """An empty extremes window (2, n): +inf minima, -inf maxima."""
+    ext = np.empty((2, n))
+    ext[0], ext[1] = np.inf, -np.inf
+    return ext
+
+
 class Scratch(NamedTuple):
     """run_block's scratch for its loop."""
 
@@ -128,17 +165,20 @@ class Scratch(NamedTuple):
     tr: TrueOut
     dyn: Dynamics
     dist: np.ndarray
+    cur: np.ndarray
+    """A row's sampled columns at a control tick that is not logged."""
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def run_block(eng, ctl, truth, forces, loop, state, rows, step0, n_steps, out):
+def run_block(eng, ctl, truth, forces, loop, state, rows, ext, step0, n_steps, out):
     """Advances up to n_steps physics steps from step ``step0``. out[0] status, out[1] steps
     done, out[2] log rows written into ``rows.buf``.
 
     The bundles (``el_harness.sim.bundles``): ``eng`` the MuJoCo model and data, ``ctl`` the
     controller, ``truth`` the simulated plant, ``forces`` the disturbance, ``loop`` the run's
-    constants, ``state`` what carries over between blocks (updated). Metrics and logged
-    errors use the true output of the simulated plant; the controller sees the measured one.
+    constants, ``state`` what carries over between blocks (updated), ``ext`` the extremes
+    window of the rows (``new_extremes``, carried over too). Metrics and logged errors use the
+    true output of the simulated plant; the controller sees the measured one.
     """
     nv = eng.qpos.shape[0]
     ny = ctl.ref.shape[0]
@@ -146,18 +186,19 @@ def run_block(eng, ctl, truth, forces, loop, state, rows, step0, n_steps, out):
     w = cl.new_work(ctl.act.copy(), ny, LawOut(state.u, np.empty(state.z.shape[0]), np.empty(nsig)))
     tr = TrueOut(np.empty(ny), np.empty(ny), np.empty(ny), np.empty((state.u.shape[0], ny)), np.empty(ny))
     dyn = Dynamics(np.empty((nv, nv)), np.empty(nv), np.empty(nv), np.empty(nv))
-    return _steps(eng, ctl, truth, forces, loop, state, rows, Scratch(w, tr, dyn, np.empty(nv)), step0, n_steps,
-                  out)
+    scratch = Scratch(w, tr, dyn, np.empty(nv), np.empty(rows.buf.shape[1]))
+    return _steps(eng, ctl, truth, forces, loop, state, rows, ext, scratch, step0, n_steps, out)
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def _steps(eng, ctl, truth, forces, loop, state, rows, scratch, step0, n_steps, out):
+def _steps(eng, ctl, truth, forces, loop, state, rows, ext, scratch, step0, n_steps, out):
     """run_block's loop, on borrowed views of every array (``el_harness.sim.views``: the
     run_block frame owns them for the whole call), so the inlined kernels take no atomic
     references per step."""
     eng, ctl, truth, forces = borrow_all(eng), borrow_all(ctl), borrow_all(truth), borrow_all(forces)
-    state, rows, scratch, out = borrow_all(state), borrow_all(rows), borrow_all(scratch), borrow(out)
+    state, rows, scratch, out, ext = borrow_all(state), borrow_all(rows), borrow_all(scratch), borrow(out), borrow(ext)
     w, tr, dyn, dist = scratch.w, scratch.tr, scratch.dyn, scratch.dist
+    cols = rows.cols
     h, K = loop.h, loop.K
     u, z = state.u, state.z
     nv = eng.qpos.shape[0]
@@ -189,10 +230,15 @@ def _steps(eng, ctl, truth, forces, loop, state, rows, scratch, step0, n_steps, 
                               loop.t_final)
             for a in range(u.shape[0]):
                 eng.ctrl[a] = u[a]
-            if tick % loop.log_every == 0 and n_rows < rows.buf.shape[0]:
+            logged = tick % loop.log_every == 0 and n_rows < rows.buf.shape[0]
+            rec = rows.buf[n_rows] if logged else scratch.cur
+            sample_row(rec, cols, ctl.law, t, eng.qpos, eng.qvel, dist, w, tr, z, margin)
+            extremes_update(rec, cols, ext)
+            if logged:
                 capi.call2(eng.forward, eng.model, eng.data)
-                log_row(rows.buf[n_rows], rows.cols, ctl.law, ctl.plant, truth,
-                        Sample(t, eng.qpos, eng.qvel, eng.qacc, eng.actuator, dist), w, tr, z, margin, dyn)
+                residual(rec, cols, ctl.plant, truth, Sample(t, eng.qpos, eng.qvel, eng.qacc, eng.actuator, dist),
+                         dyn)
+                extremes_flush(rec, cols, ext)
                 n_rows += 1
             for j in range(nz):
                 z[j] += K * h * w.out.zdot[j]

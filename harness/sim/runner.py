@@ -300,7 +300,7 @@ def check_start(sc: Scenario, plant: Plant) -> None:
 
 
 def engine_columns(layout: Layout) -> bundles.Columns:
-    """Column starts the compiled engine loops write rows with (see ``engine_backend.log_row``)."""
+    """Column starts the compiled engine loops write rows with (see ``engine_backend.sample_row``)."""
     return bundles.columns({name: c.start for name, c in layout.columns().items()})
 
 
@@ -352,11 +352,12 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     loop = bundles.Loop(h, K, log_every, sc.t_final, sc.rho_T, sc.u_guard)
     fixed = (engine_of(model, data), controller_of(sc, nominal), truth_of(sc, nominal, true), forces_of(sc), loop,
              state)
+    ext = eb.new_extremes(layout.n_extremes)
     blocks, step, status, message = [], 0, "completed", ""
     while step < n_total:
         n = min(block, n_total - step)
         buf = np.empty((rows_per_block, layout.width))
-        eb.run_block(*fixed, bundles.Rows(buf, col_starts), step, n, out)
+        eb.run_block(*fixed, bundles.Rows(buf, col_starts), ext, step, n, out)
         code, done, rows = int(out[0]), int(out[1]), int(out[2])
         blocks.append(buf[:rows])
         if sink is not None and rows:
@@ -439,12 +440,13 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
     pend_t, pend_x, pend_log = [0.0], [X0.copy()], [True]
     n_log = 1
     prev_t = [0.0]
+    ext = eb.new_extremes(layout.n_extremes)  # the points since the last row, across emits
 
     def emit():
         ts = np.array(pend_t)
         weights = np.diff(ts, prepend=prev_t[0])
         rows = _sample(sc, layout, kind, fixed, ts, np.array(pend_x), np.array(pend_log), weights,
-                       per, glob, u_prev, t_final)
+                       per, glob, u_prev, t_final, ext)
         blocks.append(rows)
         if sink is not None and len(rows):
             sink.rows(rows)
@@ -508,51 +510,68 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
     return status, message, t, nfev[0], records, per, glob, X
 
 
-def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev, t_final):
-    """Re-evaluates the controller on the solution: metrics at every point, rows where ``is_log``."""
+def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev, t_final, ext):
+    """Re-evaluates the controller on the solution: metrics at every point, rows where ``is_log``,
+    each with the extremes of the points since the previous row (``ext``: those before ``ts``
+    not yet in a row; updated)."""
     cols = layout.columns()
     nv, ny, nu = layout.nv, layout.ny, layout.nu
-    rows = np.full((int(is_log.sum()), layout.width), np.nan)
+    n = ts.size
+    pts = np.full((n, layout.width), np.nan)  # every point's sampled columns
     u = np.empty(nu)
     sg = np.empty(layout.nsig)
     dX = np.empty(xs.shape[1])
     dist = np.empty(nv)
     yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny)
     y, ydot, f, binv = np.empty(ny), np.empty(ny), np.empty(ny), np.empty((nu, ny))
-    r = 0
     rhs = ob.bind(kind, fixed, u, sg, xs.shape[1])
     tpar = fixed.truth.par
-    output = ob.entry_point(cl.plant_output, (sc.plant_tag, tpar, xs[0, :nv].copy(), xs[0, nv:2 * nv].copy(),
+    # Once, not per point: each resolves the plant or asks the law.
+    plant_tag, has_band, rho_T = sc.plant_tag, sc.has_band, sc.rho_T
+    output = ob.entry_point(cl.plant_output, (plant_tag, tpar, xs[0, :nv].copy(), xs[0, nv:2 * nv].copy(),
                                               y, ydot, f, binv))
-    for k in range(ts.size):
+    c_yd, c_yd1, c_yd2, c_y, c_ydot = cols["yd"], cols["yd_dot"], cols["yd_ddot"], cols["y"], cols["y_dot"]
+    c_u, c_sig, c_dist, c_rho = cols["u"], cols["sig"], cols["disturbance"], cols["rho"]
+    for k in range(n):
         tk, x = ts[k], xs[k]
         margin = rhs(tk, x, dX)
         cl.reference_eval(sc.reference, tk, yd, yd1, yd2)
         # The true output of the simulated plant (the law saw the measured one).
-        output(sc.plant_tag, tpar, np.ascontiguousarray(x[:nv]), np.ascontiguousarray(x[nv:2 * nv]),
+        output(plant_tag, tpar, np.ascontiguousarray(x[:nv]), np.ascontiguousarray(x[nv:2 * nv]),
                y, ydot, f, binv)
-        band = sg[-1] if sc.has_band else math.inf
+        band = sg[-1] if has_band else math.inf
         e = y - yd
         if margin > 0:
-            cl.metrics_update(per, glob, tk, weights[k], e, band, sc.rho_T, u, u_prev, t_final)
-        if is_log[k]:
-            row = rows[r]
-            cl.forces_eval(sc.forces.bias, sc.forces.steps, sc.forces.tones, tk, dist)
-            row[0] = tk
-            row[cols["q"]] = x[:nv]
-            row[cols["qvel"]] = x[nv:2 * nv]
-            row[cols["yd"]], row[cols["yd_dot"]], row[cols["yd_ddot"]] = yd, yd1, yd2
-            row[cols["y"]], row[cols["y_dot"]] = y, ydot
-            row[cols["e"]], row[cols["e_dot"]] = e, ydot - yd1
-            if sc.has_band:  # else NaN, as the rows start: a law without a band logs none
-                row[cols["rho"]] = band
-                row[cols["margin"]] = band - np.abs(e)
-            row[cols["u"]] = u
-            row[cols["disturbance"]] = dist
-            row[cols["z"]] = x[2 * nv:]
-            row[cols["sig"]] = sg
-            row[cols["law_margin"]] = margin
-            r += 1
+            cl.metrics_update(per, glob, tk, weights[k], e, band, rho_T, u, u_prev, t_final)
+        cl.forces_eval(sc.forces.bias, sc.forces.steps, sc.forces.tones, tk, dist)
+        row = pts[k]
+        row[c_yd], row[c_yd1], row[c_yd2], row[c_y], row[c_ydot] = yd, yd1, yd2, y, ydot
+        row[c_u], row[c_sig], row[c_dist] = u, sg, dist
+        row[c_rho] = band if has_band else np.nan  # a law without a band logs none
+        row[cols["law_margin"]] = margin
+    # The columns that follow from those, for all points at once.
+    pts[:, 0] = ts
+    pts[:, cols["q"]], pts[:, cols["qvel"]], pts[:, cols["z"]] = xs[:, :nv], xs[:, nv:2 * nv], xs[:, 2 * nv:]
+    pts[:, cols["e"]] = pts[:, c_y] - pts[:, c_yd]
+    pts[:, cols["e_dot"]] = pts[:, c_ydot] - pts[:, c_yd1]
+    pts[:, cols["margin"]] = pts[:, c_rho] - np.abs(pts[:, cols["e"]])
+    # Extremes over each row's window: the points after the previous row up to its own.
+    lo, hi = cols["min_q"].start, cols["max_q"].start
+    sampled = pts[:, 1:1 + layout.n_extremes]
+    logged = np.flatnonzero(is_log)
+    rows = pts[logged].copy()
+    if len(logged):
+        starts = np.r_[0, logged[:-1] + 1]
+        head = sampled[:logged[-1] + 1]
+        rows[:, lo:lo + layout.n_extremes] = np.minimum.reduceat(head, starts)
+        rows[:, hi:hi + layout.n_extremes] = np.maximum.reduceat(head, starts)
+        rows[0, lo:lo + layout.n_extremes] = np.minimum(rows[0, lo:lo + layout.n_extremes], ext[0])
+        rows[0, hi:hi + layout.n_extremes] = np.maximum(rows[0, hi:hi + layout.n_extremes], ext[1])
+        ext[0], ext[1] = np.inf, -np.inf
+    tail = sampled[logged[-1] + 1:] if len(logged) else sampled
+    if len(tail):
+        ext[0] = np.minimum(ext[0], tail.min(axis=0))
+        ext[1] = np.maximum(ext[1], tail.max(axis=0))
     return rows
 
 
