@@ -14,18 +14,32 @@ reference, see docs/extending.md). Required:
 - ``signals(ny) -> {name: width}``: the internal signals the kernel writes into ``out.sg``,
   in order; the last is ``band`` (width 1), the band the law is audited against at t.
 - ``time_params(ny) -> (start, stop)``: the slice of ``as_array`` that ``time_terms`` reads.
-- ``time_terms(par, ny, t) -> (a, b, c)``: numba-compiled; what the kernel needs of t alone
-  (ρ(t), ψ(t), ...), evaluated once per time for runs that share those parameters.
-- ``kernel(par, tt, x, ref, nom, z, out) -> margin``: numba-compiled, one evaluation:
-  writes ``out.u``, ``out.zdot`` and ``out.sg``; returns the distance to the law's own
-  singular boundary (> 0 inside; <= 0 stops the run with status ``boundary``; a law that is
-  never singular returns 1.0).
+- ``time_terms(par, ny, t) -> (a, b, c)``: numba-compiled (``PYTHON``: or Python); what the
+  kernel needs of t alone (ρ(t), ψ(t), ...), evaluated once per time for runs that share
+  those parameters.
+- ``kernel(par, tt, x, ref, nom, z, out) -> margin``: numba-compiled (``PYTHON``: or
+  Python), one evaluation: writes ``out.u``, ``out.zdot`` and ``out.sg``; returns the
+  distance to the law's own singular boundary (> 0 inside; <= 0 stops the run with status
+  ``boundary``; a law that is never singular returns 1.0).
 
 Optional (default):
 
 - ``USES_DYNAMICS`` (False): True when the kernel reads ``nom.M``, ``nom.c``, ``nom.g`` or
   ``nom.p``; only then does the loop evaluate the nominal model's dynamics at the measured
   state (otherwise those arrays hold NaN, so a law that reads them without asking fails loudly).
+- ``PYTHON`` (False): True declares a pure-Python law, for prototyping: ``kernel`` and
+  ``time_terms`` may be any Python callables (numpy, classes, dicts, scipy), called from the
+  compiled loops in numba's object mode (``controllers.kernels``); one of them that is
+  numba-compiled all the same is still called as compiled code. A declaration rather than
+  detection: a numba law whose ``@njit`` was forgotten is refused at registration, not run
+  silently at the cost of a Python call per step. What the Python functions receive: ``par``
+  an array, ``tt`` a tuple of three floats, the bundles below as these named tuples of numpy
+  arrays; they write ``out.u``, ``out.zdot`` and ``out.sg`` in place and return a number
+  (``time_terms``: three). The arrays are the call's own: one the law keeps (a previous
+  ``x.y``) holds that call's values, and writing an input changes nothing in the run. An
+  exception in either is :class:`LawError` (one line naming the law, the exception and where
+  it was raised), which ends the run. The cost per call, and what each backend makes of it:
+  docs/extending.md, "Prototyping a law in pure Python".
 
 The kernel's arguments, each a named tuple of float arrays (``ny`` outputs, ``nv`` degrees of
 freedom, ``nu`` inputs):
@@ -39,9 +53,12 @@ freedom, ``nu`` inputs):
 
 from __future__ import annotations
 
+import hashlib
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
+
+from el_harness.errors import HarnessError
 
 
 class Measured(NamedTuple):
@@ -108,16 +125,58 @@ class Law(Protocol):
 
 REQUIRED = ("NAME", "Params", "state_size", "initial_state", "state_names", "signals", "time_params",
             "time_terms", "kernel")
-OPTIONAL = {"USES_DYNAMICS": False}
+OPTIONAL = {"USES_DYNAMICS": False, "PYTHON": False}
+COMPILED = ("time_terms", "kernel")
+"""The functions the compiled loops call: numba-compiled, unless the law declares ``PYTHON``."""
+
+
+class LawError(HarnessError):
+    """A pure-Python law (``PYTHON``) raised, or returned what is not a margin or three time
+    terms: the run stops, and the CLI prints this one line (exit 2)."""
+
+
+def is_compiled(fn) -> bool:
+    """Whether ``fn`` is a numba-compiled function (a dispatcher)."""
+    return hasattr(fn, "py_func")
+
+
+def in_python(law, name: str) -> bool:
+    """Whether the loops call ``law``'s ``name`` (one of ``COMPILED``) in object mode: a law
+    that declares ``PYTHON`` and whose ``name`` is not numba-compiled."""
+    return option(law, "PYTHON") is True and not is_compiled(getattr(law, name))
 
 
 def missing(law) -> list[str]:
-    """The required names ``law`` lacks, and the compiled ones that are not numba functions."""
+    """The required names ``law`` lacks, and the compiled ones that are not numba functions
+    (callables, for a law that declares ``PYTHON``)."""
     gone = [n for n in REQUIRED if not hasattr(law, n)]
-    for n in ("time_terms", "kernel"):
-        if hasattr(law, n) and not hasattr(getattr(law, n), "py_func"):
-            gone.append(f"{n} (must be numba-compiled: @numba.njit)")
+    python = getattr(law, "PYTHON", False)
+    if not isinstance(python, bool):
+        gone.append(f"PYTHON (must be True or False, got {python!r})")
+        python = False
+    for n in COMPILED:
+        if not hasattr(law, n):
+            continue
+        fn = getattr(law, n)
+        if python and not callable(fn):
+            gone.append(f"{n} (must be callable)")
+        elif not python and not is_compiled(fn):
+            gone.append(f"{n} (must be numba-compiled: @numba.njit; or set PYTHON = True for a pure-Python law)")
     return gone
+
+
+def compiled_sha256(law) -> str:
+    """The hash ``law``'s tag carries (``el_harness._tags``): of what the compiled loops take
+    from it. A law whose ``time_terms`` and ``kernel`` both run in Python has none of its code
+    compiled into them, only ``USES_DYNAMICS`` (the loops look the functions up at each call):
+    its tag does not change when its source does, so an edited prototype reuses the loops
+    already compiled (and cached) instead of compiling them again."""
+    if all(in_python(law, n) for n in COMPILED):
+        flags = f"pure-Python law; USES_DYNAMICS={bool(option(law, 'USES_DYNAMICS'))}"
+        return hashlib.sha256(flags.encode()).hexdigest()
+    from el_harness import _tags
+
+    return _tags.sources_sha256(law)
 
 
 def option(law, name: str):

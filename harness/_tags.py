@@ -10,6 +10,10 @@ a compiled loop on its argument types: an edited plug-in gets a new class, so no
 compiled against its old source is ever loaded (numba itself only watches the file of the
 function it caches, not those of the kernels it inlined). Entries of the cache compiled for
 a class that no longer exists read back as placeholders (``__getattr__``) that match nothing.
+
+A pure-Python law (``PYTHON``, ``controllers/contract.py``) has none of its code compiled into
+the loops, which look its functions up at each call: its class carries a hash of what the
+loops do take from it (``contract.compiled_sha256``), so its edits compile nothing anew.
 """
 
 from __future__ import annotations

@@ -255,7 +255,10 @@ class Registry:
 
         key = id(obj)
         if key not in self._tags:
-            cls = _tags.tag_class(self.kind, obj.NAME, _tags.sources_sha256(obj))
+            # what the compiled code takes from the object: its sources, unless its contract
+            # says less (a pure-Python law, controllers.contract.compiled_sha256)
+            digest = getattr(self.contract, "compiled_sha256", _tags.sources_sha256)
+            cls = _tags.tag_class(self.kind, obj.NAME, digest(obj))
             self._by_tag[cls] = obj
             self._tags[key] = cls(0)
         return self._tags[key]
