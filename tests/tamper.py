@@ -137,7 +137,9 @@ def forge_metric(d: LogData, rng) -> str:
 
 
 def drop_metric(d: LogData, rng) -> str:
-    key = str(rng.choice(sorted(k for k in d.metadata["metrics"] if k not in ("wall_time", "steps_per_second"))))
+    from el_harness.replay import VOLATILE_METRICS
+
+    key = str(rng.choice(sorted(k for k in d.metadata["metrics"] if k not in VOLATILE_METRICS)))
     del d.metadata["metrics"][key]
     return f"metrics.{key} removed"
 

@@ -299,14 +299,15 @@ def test_an_installed_entry_point_is_found_by_its_name(project, tmp_path):
 
 def test_on_dask_a_plugin_the_workers_cannot_import_is_a_one_line_row(project, tmp_path):
     """The client imports the law (PYTHONPATH has the project); the cluster's workers, started
-    without it, cannot: each run's row says so in one line, and the sweep still gives every row."""
+    without it, cannot: each run's row says so in one line, every run has its row, and the
+    sweep exits 1 (an error row is a run that produced no result)."""
     distributed = pytest.importorskip("dask.distributed", reason='dask is not installed (pip install ".[cluster]")')
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     with distributed.LocalCluster(n_workers=1, processes=True, threads_per_worker=1, dashboard_address=None,
                                   env=env) as cluster:
         proc = harness(project, "sweep", "sweep.toml", "--out", str(tmp_path / "dask"), "--scheduler",
                        cluster.scheduler_address, "--json")
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.returncode == 1, proc.stderr[-2000:]
     rows = [json.loads(line) for line in (tmp_path / "dask" / "results.jsonl").read_text().splitlines()]
     assert [r["status"] for r in rows] == ["error", "error"]
     for r in rows:

@@ -20,6 +20,8 @@ import textwrap
 import numpy as np
 import pytest
 
+from el_harness.replay import VOLATILE_METRICS
+
 from el_harness import controllers
 from el_harness.controllers import contract, kernels
 from el_harness.controllers.contract import LawError, LawOut, Measured, Nominal, Reference
@@ -152,7 +154,7 @@ rho0 = 1.0
 duration = 0.2
 """
 
-UNTIMED = {"wall_time", "steps_per_second"}
+UNTIMED = set(VOLATILE_METRICS)  # what measures the machine (and compiling), not the run
 
 
 @pytest.fixture(scope="module")
