@@ -37,3 +37,7 @@ class OutputError(HarnessError):
 
 class LogError(HarnessError):
     """A log that cannot be written or read: damaged, truncated, not an MCAP."""
+
+
+class InstallError(HarnessError):
+    """The installation lacks what the harness needs from a dependency (MuJoCo's shared library)."""

@@ -6,6 +6,12 @@ closed-loop steps) therefore run inside numba functions that call ``mj_step``,
 ``mj_forward``, ``mj_inverse`` and ``mj_fullM`` directly through ctypes function pointers
 of the same ``libmujoco`` the Python bindings use, on the same ``MjModel``/``MjData``.
 
+That library is found in the ``mujoco`` package folder, where the wheels install it beside the
+bindings' extension modules, under the name those modules link against on each system
+(``LIBRARY_NAMES``: ``libmujoco.so.<version>`` on Linux, ``libmujoco.<version>.dylib`` on macOS,
+``mujoco.dll`` on Windows); anything else is one line (``InstallError``) naming what was looked
+for and where.
+
 ``engine_timers_off`` switches off MuJoCo's profiling timers for the harness's own runs:
 the Python bindings install a ``mjcb_time`` callback (a clock read at every stage of every
 step, for ``MjData.timer``), which measured 33 % of ``mujoco.batch`` stepping the two-link
@@ -23,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import os
+import platform
 import threading
 
 import mujoco
@@ -31,8 +38,56 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
 
-_LIB_NAME = f"libmujoco.so.{mujoco.__version__}"
-_lib = ctypes.CDLL(os.path.join(os.path.dirname(mujoco.__file__), _LIB_NAME))
+LIBRARY_NAMES = {"Linux": "libmujoco.so.{version}", "Darwin": "libmujoco.{version}.dylib", "Windows": "mujoco.dll"}
+"""``platform.system()`` -> the file name of MuJoCo's shared library that the bindings' extension
+modules link against, as the mujoco wheels install it beside them in the package folder
+(``tests/data/mujoco_wheels.toml`` holds what the 4.0.1 wheels install and link)."""
+
+
+def library_file(entries, system: str, version: str, folder="the mujoco package folder") -> str:
+    """The name of MuJoCo's shared library among ``entries`` (a folder's file names) on ``system``.
+
+    Raises:
+      InstallError: one line naming the file looked for (or the systems known) and ``folder``.
+    """
+    from el_harness.errors import InstallError
+
+    pattern = LIBRARY_NAMES.get(system)
+    if pattern is None:
+        known = ", ".join(f"{s} {p.format(version='<version>')}" for s, p in LIBRARY_NAMES.items())
+        raise InstallError(f"MuJoCo's shared library: no known file name on {system or 'this system'} "
+                           f"(known: {known}); looked in {folder}")
+    name = pattern.format(version=version)
+    if name not in set(entries):
+        raise InstallError(f"MuJoCo's shared library not found: looked for {name} (MuJoCo {version} on {system}) "
+                           f"in {folder}; reinstall the pinned mujoco (pip install --force-reinstall mujoco=={version})")
+    return name
+
+
+def _load_library() -> ctypes.CDLL:
+    """The libmujoco the Python bindings loaded (their package folder), opened a second time.
+
+    Where the loader can be asked (``RTLD_NOLOAD``: Linux, macOS), the file must be one this
+    process has already loaded: a second copy of the library would hold its own ``mjcb_time``
+    and its own code, not the bindings'.
+    """
+    from el_harness.errors import InstallError
+
+    folder = os.path.dirname(mujoco.__file__)
+    try:
+        entries = os.listdir(folder)
+    except OSError as exc:
+        raise InstallError(f"MuJoCo's shared library: cannot list {folder}: {exc.strerror or exc}") from None
+    path = os.path.join(folder, library_file(entries, platform.system(), mujoco.__version__, folder))
+    mode = ctypes.DEFAULT_MODE | getattr(os, "RTLD_NOLOAD", 0)
+    try:
+        return ctypes.CDLL(path, mode=mode)
+    except OSError as exc:
+        why = "is not the library the mujoco bindings loaded" if mode & getattr(os, "RTLD_NOLOAD", 0) else "does not load"
+        raise InstallError(f"MuJoCo's shared library {path} {why} ({' '.join(str(exc).split())})") from None
+
+
+_lib = _load_library()
 
 
 def _addr(name: str) -> int:
