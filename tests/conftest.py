@@ -40,3 +40,18 @@ def run_cli(*args, timeout=300):
     """Runs ``python -m el_harness ARGS`` in a subprocess; returns CompletedProcess."""
     return subprocess.run([sys.executable, "-m", "el_harness", *args], cwd=ROOT, capture_output=True,
                           text=True, timeout=timeout)
+
+
+def same_bits(a, b) -> bool:
+    """Equal structure (keys in any order), types and values, floats bit for bit (-0.0 is not 0.0)."""
+    import struct
+
+    if type(a) is not type(b):
+        return False
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same_bits(a[k], b[k]) for k in a)
+    if isinstance(a, list):
+        return len(a) == len(b) and all(same_bits(x, y) for x, y in zip(a, b))
+    if isinstance(a, float):
+        return a != a and b != b or struct.pack("<d", a) == struct.pack("<d", b)
+    return a == b

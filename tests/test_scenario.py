@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from conftest import same_bits
 from el_harness.sim import scenario
 from el_harness.errors import InputError, InvalidParameter
 
@@ -30,6 +31,22 @@ def test_every_registered_scenario_resolves_and_round_trips(name, tmp_path):
     path.write_text(text)
     again = scenario.load(str(path))
     assert again.config == sc.config
+
+
+@pytest.mark.parametrize("name", sorted(scenario.registered()))
+def test_show_config_toml_holds_every_value_bit_for_bit(name):
+    """``to_toml`` (tomli-w) loses nothing: the TOML it prints parses to the resolved config with
+    every float's bits; the comparison itself tells a 15-digit writer's floats from the true ones."""
+    config = scenario._toml_plain(scenario.load(name).config)
+    assert same_bits(tomllib.loads(scenario.to_toml(config)), config)
+    assert not same_bits(float(f"{0.1 + 0.2:.15g}"), 0.1 + 0.2) and not same_bits(-0.0, 0.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(x=st.floats(allow_nan=False) | st.floats(min_value=-1e-300, max_value=1e-300))
+def test_show_config_toml_holds_any_float_bit_for_bit(x):
+    config = {"controller": {"epsilon": x, "k1": [x, -x]}}
+    assert same_bits(tomllib.loads(scenario.to_toml(config)), config)
 
 
 def test_names_follow_model_law():

@@ -5,6 +5,7 @@ import os
 
 import pytest
 
+from conftest import ROOT, same_bits
 from el_harness.sim import runner, scenario
 from el_harness.sweep import spec as sweepspec
 from el_harness.errors import InputError
@@ -176,5 +177,29 @@ def test_the_metric_names_are_those_of_a_run_result():
 def test_toml_values_parse_back_to_the_same_value():
     import tomllib
 
-    for v in (1e-5, 0.1 + 0.2, 3, True, "a \"b\"", [1.0, 2], math.inf, -math.inf):
-        assert tomllib.loads(f"v = {sweepspec.toml_value(v)}")["v"] == v
+    for v in (1e-5, 0.1 + 0.2, 3, True, "a \"b\"", "line\nbreak\x7f", [1.0, 2], [[1.0, -0.0], []], math.inf,
+              -math.inf, math.nan, -0.0, 5e-324, 1.7976931348623157e308):
+        assert same_bits(tomllib.loads(f"v = {sweepspec.toml_value(v)}")["v"], v), v
+    for bad in (None, {"a": 1.0}, [None]):
+        with pytest.raises(InputError, match="cannot use .* as a scenario value"):
+            sweepspec.toml_value(bad)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "docs" / "examples").glob("sweep_*.toml")), ids=lambda p: p.name)
+def test_every_shipped_sweep_reaches_its_runs_bit_for_bit(path):
+    """Each run's values and ``[set]`` go to the run as TOML text (``overrides``); what the run's
+    scenario holds is the spec's value with every bit, and the file itself survives tomli-w."""
+    import tomllib
+
+    import tomli_w
+
+    raw = tomllib.loads(path.read_text())
+    assert same_bits(tomllib.loads(tomli_w.dumps(raw)), raw)
+    s = sweepspec.load(path)
+    for run in s.runs():
+        for key, value in {**s.fixed, **run.values}.items():
+            sets = {}
+            scenario.apply_override(sets, f"{key}={sweepspec.toml_value(value)}")
+            for part in key.split("."):
+                sets = sets[part]
+            assert same_bits(sets, value), (run.index, key, value)

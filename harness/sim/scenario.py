@@ -16,7 +16,6 @@ import copy
 import dataclasses
 import difflib
 import hashlib
-import json
 import math
 import os
 import re
@@ -26,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomli_w
 
 from el_harness import controllers
 from el_harness import models
@@ -537,57 +537,23 @@ def _plain(v):
     return v
 
 
-_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
-
-
-def _toml_string(s: str) -> str:
-    """A TOML basic string: JSON's escapes are TOML's, plus DEL, which TOML also counts as a control."""
-    return json.dumps(s, ensure_ascii=False).replace("\x7f", "\\u007f")
-
-
-def _toml_key(k) -> str:
-    k = str(k)
-    return k if _BARE_KEY.fullmatch(k) else _toml_string(k)
+def _toml_plain(v):
+    """A resolved scenario's value as tomli-w takes it: tuples and arrays as lists, numpy scalars
+    as Python's, None (which TOML lacks) as the string "none"."""
+    if isinstance(v, dict):
+        return {str(k): _toml_plain(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return [_toml_plain(x) for x in (v.tolist() if isinstance(v, np.ndarray) else v)]
+    if isinstance(v, np.generic):
+        return v.item()
+    return "none" if v is None else v
 
 
 def to_toml(config: dict) -> str:
-    """Prints a resolved scenario as TOML (tables, scalars, lists, arrays of tables).
+    """Prints a resolved scenario as TOML (``tomli_w``: docs/architecture.md says why).
 
     Any string (newlines, control characters, quotes) and any key (dots, spaces) comes out as
-    valid TOML that reads back to the same value; None, which TOML lacks, prints as "none".
+    valid TOML that reads back to the same value, floats bit for bit; None, which TOML lacks,
+    prints as "none".
     """
-    lines: list[str] = []
-
-    def value(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return _toml_string(v)
-        if v is None:
-            return '"none"'
-        if isinstance(v, float):
-            if math.isinf(v):
-                return "inf" if v > 0 else "-inf"
-            return repr(v)
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        return str(v)
-
-    def table(prefix, t):
-        scalars = {k: v for k, v in t.items() if not isinstance(v, dict) and not (isinstance(v, list) and v and isinstance(v[0], dict))}
-        if prefix:
-            lines.append(f"\n[{prefix}]")
-        for k, v in scalars.items():
-            lines.append(f"{_toml_key(k)} = {value(v)}")
-        for k, v in t.items():
-            if isinstance(v, list) and v and isinstance(v[0], dict):
-                for item in v:
-                    lines.append(f"\n[[{prefix}.{_toml_key(k)}]]" if prefix else f"\n[[{_toml_key(k)}]]")
-                    for kk, vv in item.items():
-                        lines.append(f"{_toml_key(kk)} = {value(vv)}")
-        for k, v in t.items():
-            if isinstance(v, dict):
-                table(f"{prefix}.{_toml_key(k)}" if prefix else _toml_key(k), v)
-
-    table("", config)
-    return "\n".join(lines).lstrip() + "\n"
+    return tomli_w.dumps(_toml_plain(config))

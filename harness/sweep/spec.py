@@ -51,6 +51,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomli_w
 
 from el_harness import _numba_cache
 from el_harness.sim import runner, scenario
@@ -178,22 +179,20 @@ class SweepSpec:
 
 
 def toml_value(v: Any) -> str:
-    """A value as TOML text (what ``scenario.apply_override`` parses back to the same value)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    raise InputError(f"cannot use {v!r} as a scenario value")
+    """A value as TOML text (what ``scenario.apply_override`` parses back to the same value, floats
+    bit for bit): the right-hand side of the one-key document ``tomli_w`` writes for it.
+
+    Raises:
+      InputError: a value TOML cannot hold (None) or a table (tomli-w writes it as a ``[v]``
+        section, not as a value).
+    """
+    try:
+        text = tomli_w.dumps({"v": v})
+    except (TypeError, ValueError):
+        raise InputError(f"cannot use {v!r} as a scenario value") from None
+    if not text.startswith("v = "):
+        raise InputError(f"cannot use {v!r} as a scenario value")
+    return text[len("v = "):].rstrip("\n")
 
 
 def _unknown(key: str, valid, where: str) -> InputError:
