@@ -16,6 +16,7 @@ import sys
 
 from el_harness import signals
 from el_harness.errors import HarnessError, InputError, OutputError
+from el_harness.numfmt import mapping, num, nums
 
 
 class _Parser(argparse.ArgumentParser):
@@ -187,7 +188,7 @@ def cmd_replay(args) -> int:
     t_end = s["t_end"]
     print(f"{s['log']}\n  scenario {s['scenario']} on {s['backend']}: {s['status']}"
           + (f" ({s['message']})" if s["message"] else "")
-          + f", t_end {_num(t_end) if isinstance(t_end, (int, float)) else t_end}")
+          + f", t_end {num(t_end)}")
     if s["metrics"]:
         print("  " + _metrics_line(s["metrics"]))
     print("  channels: " + ", ".join(f"{k} {v}" for k, v in s["channels"].items()))
@@ -207,33 +208,23 @@ def cmd_replay(args) -> int:
         for note in v["notes"]:
             print(f"  note: {note}")
         print(f"  verify: {'PASS' if v['passed'] else 'FAIL'} ({v['compared']} values compared, bit-identical: "
-              f"{v['bit_identical']}, worst relative difference {v['worst_relative_diff']:.3g}, "
-              f"tolerance {v['tolerance']:g})")
+              f"{v['bit_identical']}, worst relative difference {num(v['worst_relative_diff'])}, "
+              f"tolerance {num(v['tolerance'])})")
         for line in v["problems"][:20]:
             print(f"    {line}")
         if len(v["problems"]) > 20:
             print(f"    ... and {len(v['problems']) - 20} more (--json lists them all)")
         for topic, fields in v["channels"].items():
             worst = max((d["max_abs_diff"] for d in fields.values()), default=0.0)
-            print(f"    {topic}: largest difference {worst:.3g}")
+            print(f"    {topic}: largest difference {num(worst)}")
     return rc
-
-
-def _num(x) -> str:
-    """A number for text output: 4 significant digits, or what it is when it is not one."""
-    if isinstance(x, bool) or not isinstance(x, (int, float)):
-        return "-" if x is None else str(x)
-    return f"{x:.4g}"
 
 
 def _metrics_line(m: dict) -> str:
     """The headline metrics of a log, whatever the metrics record holds (it may be old or damaged)."""
-    def nums(v):
-        return ", ".join(_num(x) for x in v) if isinstance(v, list) else _num(v)
-
     c = m.get("constraint") if isinstance(m.get("constraint"), dict) else {}
     return (f"max |e| {nums(m.get('max_abs_error'))}, final |e| {nums(m.get('final_abs_error'))}, "
-            f"peak |u| {_num(m.get('peak_abs_u'))}, energy {_num(m.get('control_energy'))}, "
+            f"peak |u| {num(m.get('peak_abs_u'))}, energy {num(m.get('control_energy'))}, "
             f"violations {nums(c.get('violations'))}")
 
 
@@ -255,7 +246,7 @@ def cmd_reproduce(args) -> int:
         print(json.dumps(data, indent=2, default=_json_default))
     else:
         print(f"reproduction ({'quick' if args.quick else 'full'}): {len(data['runs'])} runs in "
-              f"{data['wall_time']:.0f} s, report {Path(args.out) / 'report.md'} and report.html")
+              f"{num(data['wall_time'], 's')}, report {Path(args.out) / 'report.md'} and report.html")
         for v in data["verdicts"]:
             print(f"  {v['id']:<26} {v['verdict']}")
         for r in failed:
@@ -352,15 +343,15 @@ def cmd_run(args) -> int:
         if args.json:
             print(json.dumps(res, indent=2, default=_json_default))
         elif res["max_stable_period"] is None:
-            print(f"{sc.name}: unstable already at the lower bound {res['min_unstable_period']:.3g} s "
-                  f"(integrator {res['integrator']}, horizon {res['duration']:g} s); lower --period-bounds")
+            print(f"{sc.name}: unstable already at the lower bound {num(res['min_unstable_period'], 's')} "
+                  f"(integrator {res['integrator']}, horizon {num(res['duration'], 's')}); lower --period-bounds")
         elif res["min_unstable_period"] is None:
-            print(f"{sc.name}: stable up to the upper bound {res['max_stable_period']:.3g} s "
-                  f"(integrator {res['integrator']}, horizon {res['duration']:g} s); raise --period-bounds")
+            print(f"{sc.name}: stable up to the upper bound {num(res['max_stable_period'], 's')} "
+                  f"(integrator {res['integrator']}, horizon {num(res['duration'], 's')}); raise --period-bounds")
         else:
-            print(f"{sc.name}: largest stable control period {res['max_stable_period']:.3g} s "
-                  f"(first unstable {res['min_unstable_period']:.3g} s, {res['probes']} probes, "
-                  f"integrator {res['integrator']}, horizon {res['duration']:g} s)")
+            print(f"{sc.name}: largest stable control period {num(res['max_stable_period'], 's')} "
+                  f"(first unstable {num(res['min_unstable_period'], 's')}, {res['probes']} probes, "
+                  f"integrator {res['integrator']}, horizon {num(res['duration'], 's')})")
         return 0 if res["max_stable_period"] is not None else 1
     update, done = _progress_printer()
     try:
@@ -376,23 +367,24 @@ def cmd_run(args) -> int:
 
 def _format_run(r) -> str:
     m = r.metrics
-    lines = [f"{r.scenario} on {r.backend}: {r.status} at t = {r.t_end:.6g} s" + (f" ({r.message})" if r.message else ""),
+    lines = [f"{r.scenario} on {r.backend}: {r.status} at t = {num(r.t_end, 's')}" + (f" ({r.message})" if r.message else ""),
              *(f"  note: {n}" for n in r.notes),
-             f"  max |e|            {', '.join(f'{x:.3e}' for x in m['max_abs_error'])}",
-             f"  final |e| (10 %)   {', '.join(f'{x:.3e}' for x in m['final_abs_error'])}"]
+             f"  max |e|            {nums(m['max_abs_error'])}",
+             f"  final |e| (10 %)   {nums(m['final_abs_error'])}"]
     if "constraint" in m:
         c = m["constraint"]
-        lines += [f"  band violations    {c['violations']} (time {', '.join(f'{x:.3g}' for x in c['violation_time'])} s, "
-                  f"first {c['first_violation']}), min margin {', '.join(f'{x:.3e}' for x in c['min_margin'])}",
+        first = c["first_violation"]
+        lines += [f"  band violations    {nums(c['violations'])} (time {nums(c['violation_time'], unit='s')}; "
+                  f"first {'none' if first is None else nums(first, unit='s')}), min margin {nums(c['min_margin'])}",
                   f"  settling time      "
-                  f"{', '.join('not settled' if x is None else f'{x:.4g} s' for x in m['settling_time'])}"]
+                  f"{', '.join('not settled' if x is None else num(x, 's') for x in m['settling_time'])}"]
     else:
         lines.append("  band               none (the law has no performance band: no band metrics)")
-    lines += [f"  peak |u|           {m['peak_abs_u']:.4g}",
-              f"  control energy     {m['control_energy']:.4g}",
-              f"  total variation u  {m['total_variation_u']:.4g}",
-              f"  wall time          {m['wall_time']:.3g} s ({m['steps_per_second']:.4g} {m['steps_kind']}/s)",
-              f"  final state        {r.final_state}"]
+    lines += [f"  peak |u|           {num(m['peak_abs_u'])}",
+              f"  control energy     {num(m['control_energy'])}",
+              f"  total variation u  {num(m['total_variation_u'])}",
+              f"  wall time          {num(m['wall_time'], 's')} ({num(m['steps_per_second'])} {m['steps_kind']}/s)",
+              f"  final state        {mapping(r.final_state)}"]
     if r.log:
         lines.append(f"  log                {r.log}")
     return "\n".join(lines)
@@ -466,51 +458,39 @@ def _json_default(obj):
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
-def _fmt(x) -> str:
-    if x is None:
-        return "-"
-    if isinstance(x, float) and not math.isfinite(x):
-        return str(x)
-    return f"{x:.2e}"
-
-
 def _format_report(r) -> str:
     lines = [f"{r.plant.name}: {r.plant.source}"]
-    params = ", ".join(f"{k}={v:.6g}" for k, v in vars(r.plant.params).items())
+    params = ", ".join(f"{k}={num(v)}" for k, v in vars(r.plant.params).items())
     lines.append(f"  analytic parameters read from the model: {params}")
     scales = next((c.extra["probe_scales"] for c in r.checks if "probe_scales" in c.extra), None)
     if scales is not None:  # how the sample ranges and probe forces were obtained
         for key in ("length", "omega", "samples", "force"):
             lines.append(f"  {key + ':':<9} {scales['derivation'][key]}")
-    lines.append(f"  {'check':<17} {'max abs':>9} {'max rel':>9} {'tol':>8}  {'result':<6}  negative control")
+    lines.append(f"  {'check':<17} {'max abs':>9} {'max rel':>9} {'tol':>9}  {'result':<6}  negative control")
     for c in r.checks:
         ctl = c.control
         verdict = "fails, as required" if ctl.failed else "PASSES: check cannot detect it"
-        lines.append(f"  {c.name:<17} {_fmt(c.max_abs_error):>9} {_fmt(c.max_rel_error):>9} "
-                     f"{c.tolerance:>8.1e}  {'pass' if c.passed else 'FAIL':<6}  "
-                     f"{ctl.description}: rel {_fmt(ctl.max_rel_error)} ({verdict})")
+        lines.append(f"  {c.name:<17} {num(c.max_abs_error):>9} {num(c.max_rel_error):>9} "
+                     f"{num(c.tolerance):>9}  {'pass' if c.passed else 'FAIL':<6}  "
+                     f"{ctl.description}: rel {num(ctl.max_rel_error)} ({verdict})")
         if getattr(c, "derivation", ""):
             lines.append(f"  {'':<17} {c.derivation}")
     a = r.accuracy
     if a is not None:
         integs = list(a.errors)
-        lines.append(f"  engine accuracy: max |q error| at {a.hold * 1e3:g} ms hold boundaries over "
-                     f"{a.duration:g} s vs DOP853 (rtol 1e-12, est. error {a.reference_error:.1e})")
+        lines.append(f"  engine accuracy: max |q error| at {num(a.hold * 1e3, 'ms')} hold boundaries over "
+                     f"{num(a.duration, 's')} vs DOP853 (rtol 1e-12, est. error {num(a.reference_error)})")
         lines.append("    " + f"{'dt [s]':>8}" + "".join(f"{i:>14}" for i in integs))
         for k, dt in enumerate(a.ladder):
-            lines.append("    " + f"{dt:>8.0e}" + "".join(f"{_fmt(a.errors[i][k]['qpos_error']):>14}" for i in integs))
-        orders = "".join(f"{(_fmt2(a.orders[i]['order'])):>14}" for i in integs)
+            lines.append("    " + f"{num(dt):>8}" + "".join(f"{num(a.errors[i][k]['qpos_error']):>14}" for i in integs))
+        orders = "".join(f"{num(a.orders[i]['order']):>14}" for i in integs)
         lines.append("    " + f"{'order':>8}" + orders)
         for note in a.notes:
             lines.append(f"  note: {note}")
         if a.energy_drift:
-            drift = ", ".join(f"{i} {d['relative']:.1e}" for i, d in a.energy_drift.items())
+            drift = ", ".join(f"{i} {num(d['relative'])}" for i, d in a.energy_drift.items())
             lines.append(f"  energy drift, unforced undamped, dt=1e-3 s over 10 s (max |ΔE| / max kinetic): {drift}")
     return "\n".join(lines)
-
-
-def _fmt2(x):
-    return "-" if x is None else f"{x:.2f}"
 
 
 def _interrupted() -> int:

@@ -25,6 +25,7 @@ from el_harness.log import runlog
 from el_harness.errors import LogError
 from el_harness.log.reader import SALVAGE_RECORD
 from el_harness.log import read_log, read_summary
+from el_harness.numfmt import num
 
 CROSS_VERSION_TOLERANCE = 1e-6
 VERSION_KEYS = ("mujoco", "dm_control", "numpy", "scipy", "numba", "python", "platform")
@@ -146,8 +147,8 @@ class _Comparison:
         rel = mad / scale
         self.worst = max(self.worst, rel)
         if rel > self.tolerance:
-            self.problems.append(f"{what}: differs by {mad:.3g} ({rel:.3g} relative to its scale {scale:.3g}; "
-                                 f"tolerance {self.tolerance:g})")
+            self.problems.append(f"{what}: differs by {num(mad)} ({num(rel)} relative to its scale {num(scale)}; "
+                                 f"tolerance {num(self.tolerance)})")
         return {"max_abs_diff": mad, "relative": rel, "identical": same}
 
     def value(self, what: str, logged, new) -> None:

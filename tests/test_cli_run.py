@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import run_cli
+from test_numfmt import long_numbers
 
 
 def test_list():
@@ -79,8 +80,10 @@ def test_find_max_period_reports_bounds_that_do_not_bracket():
     proc = run_cli("run", "car-computed-torque", "--duration", "0.02", "--find-max-period",
                    "--period-bounds", "1e-5", "1e-4")
     assert proc.returncode == 0 and "stable up to the upper bound" in proc.stdout
+    assert long_numbers(proc.stdout) == []
     proc = run_cli("run", "arm-nfctsm", "--duration", "0.02", "--find-max-period", "--period-bounds", "1e-3", "1e-2")
     assert proc.returncode == 1 and "unstable already at the lower bound" in proc.stdout
+    assert long_numbers(proc.stdout) == []
 
 
 def _import_interrupted_by_ctrl_c(args):
@@ -165,3 +168,17 @@ def test_text_output_formats_settling_times():
     r = RunResult("x", "engine", "completed", "", 1.0, 1, 1.0, m, {}, None, np.zeros((0, 1)), [])
     line = next(ln for ln in cli._format_run(r).splitlines() if "settling" in ln)
     assert line.split(None, 2)[2] == "0.3573 s, not settled"
+
+
+@pytest.mark.parametrize("backend", ["engine", "analytic"])
+def test_run_and_replay_print_numbers_to_4_significant_digits(backend, tmp_path):
+    """Issue #17: the final state printed 17 digits, and lists their repr."""
+    proc = run_cli("run", "arm-nfctsm", "--backend", backend, "--duration", "0.05", "--out", str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    log = next(tmp_path.glob("*.mcap"))
+    text = proc.stdout.replace(str(log), "LOG")
+    assert "final state        q [" in text and long_numbers(text) == [], text
+    proc = run_cli("replay", str(log), "--verify")
+    assert proc.returncode == 0 and "verify: PASS" in proc.stdout, proc.stdout + proc.stderr
+    text = proc.stdout.replace(str(log), "LOG")
+    assert "max |e| " in text and long_numbers(text) == [], text

@@ -4,7 +4,8 @@ import json
 
 import pytest
 
-from conftest import run_cli
+from conftest import ROOT, run_cli
+from test_numfmt import long_numbers
 
 
 @pytest.fixture(scope="module")
@@ -45,6 +46,7 @@ def test_table_output():
     assert "mass_matrix" in proc.stdout and "ALL CHECKS PASSED" in proc.stdout
     assert "= 1000 × eps × max|M| (5 kg)" in proc.stdout  # the tolerance with its derivation
     assert "samples:  mass_on_car.SAMPLE_SCALE" in proc.stdout
+    assert long_numbers(proc.stdout.replace(str(ROOT), "ROOT")) == []  # alpha=0.785398 had 6 digits
 
 
 def test_small_arm_passes_with_scaled_tolerances(tmp_path):

@@ -68,6 +68,7 @@ signals.shield_forkserver()  # first: this module is the forkserver's preload (_
 
 from el_harness import _numba_cache, safeout
 from el_harness.log import runlog
+from el_harness.numfmt import num
 from el_harness.sweep import spec as sweepspec, table as sweeptable  # noqa: E402
 from el_harness.errors import HarnessError, InputError  # noqa: E402
 
@@ -337,7 +338,7 @@ def _hello(address: str, connection_args: dict, timeout: float) -> None:
     thread.join(timeout + 2.0)  # wait_for ends the thread at the deadline; the margin is its own clean-up
     where = f"the Dask scheduler at {address}"
     if thread.is_alive() or isinstance(box.get("error"), (TimeoutError, asyncio.TimeoutError)):
-        raise InputError(f"{where} did not answer within {timeout:g} s (is it a Dask scheduler, and running?)")
+        raise InputError(f"{where} did not answer within {num(timeout, 's')} (is it a Dask scheduler, and running?)")
     if "error" in box:
         raise InputError(f"cannot reach {where}: {_one_line(box['error'])}")
     reply = box.get("reply")
@@ -721,7 +722,7 @@ def cli_main(args) -> int:
         st = ", ".join(f"{k} {v}" for k, v in summary["status"].items() if v)
         where = f"Dask at {summary['scheduler']}" if summary["scheduler"] else f"{summary['workers'] or 0} local workers"
         print(f"sweep {summary['spec']}: {summary['runs']} runs ({summary['skipped']} already done, "
-              f"{summary['executed']} run now on {where}) in {summary['wall_time']:.1f} s: {st}")
+              f"{summary['executed']} run now on {where}) in {num(summary['wall_time'], 's')}: {st}")
         print(f"  results {summary['results_csv']}, {summary['results_jsonl']}")
         if summary["figures"]:
             print(f"  figures {Path(summary['figures'][0]).parent}/ ({len(summary['figures'])})")

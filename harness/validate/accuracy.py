@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from el_harness.numfmt import num
 from el_harness.sim import engine
 from el_harness.validate import checks
 from el_harness.validate.identities import multisine
@@ -196,7 +197,7 @@ def explain(result: AccuracyResult, plant: Plant) -> list[str]:
         if o["order"] is None:
             notes.append(f"{integ}: fewer than two errors above the reference's accuracy; no order measured")
         elif exp is not None and abs(o["order"] - exp) > ORDER_SLACK:
-            notes.append(f"{integ}: observed order {o['order']:.2f}, expected about {exp:g}")
+            notes.append(f"{integ}: observed order {num(o['order'])}, expected about {num(exp)}")
     names = list(result.errors)
     damped = bool(np.any(plant.model.dof_damping > 0))
     for i, a in enumerate(names):

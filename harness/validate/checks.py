@@ -27,6 +27,8 @@ import math
 import mujoco
 import numpy as np
 
+from el_harness.numfmt import num, nums
+
 EPS = float(np.finfo(float).eps)
 CONTROL_MULTIPLE = 2.0
 """A negative control moves the checked quantity by this multiple of the check's detection
@@ -198,10 +200,10 @@ def derived_scales(model: mujoco.MjModel) -> Scales:
         else:
             G[j] = abs(float(model.opt.gravity @ axis)) * float(sum(model.body_mass[b] for b in bodies))
     if lever > 0:
-        length, length_why = lever, f"L = {lever:.3g} m, the largest centre-of-mass distance from a hinge axis"
+        length, length_why = lever, f"L = {num(lever)} m, the largest centre-of-mass distance from a hinge axis"
     else:
         length = float(model.stat.extent)
-        length_why = f"L = {length:.3g} m, MuJoCo's stat.extent (no hinge lever in the model)"
+        length_why = f"L = {num(length)} m, MuJoCo's stat.extent (no hinge lever in the model)"
     qc = np.where(hinge, 1.0, length)
     stiff = np.array([model.jnt_stiffness[model.dof_jntid[j]] for j in range(nv)])
     rates = {"gravity": float(np.sqrt(np.max(G / (Mjj * qc)))),
@@ -210,12 +212,12 @@ def derived_scales(model: mujoco.MjModel) -> Scales:
     source = max(rates, key=rates.get)
     omega = rates[source]
     if omega > 0:
-        omega_why = (f"ω = {omega:.3g}/s from {source} (gravity {rates['gravity']:.3g}, stiffness "
-                     f"{rates['stiffness']:.3g}, damping {rates['damping']:.3g}; M_jj = "
-                     f"{', '.join(f'{x:.3g}' for x in Mjj)})")
+        omega_why = (f"ω = {num(omega)}/s from {source} (gravity {num(rates['gravity'])}, stiffness "
+                     f"{num(rates['stiffness'])}, damping {num(rates['damping'])}; M_jj = "
+                     f"{nums(Mjj)})")
     else:
         omega = 1.0 / (1000.0 * float(model.opt.timestep))
-        omega_why = f"ω = {omega:.3g}/s = 1/(1000 timesteps): no gravity, stiffness or damping"
+        omega_why = f"ω = {num(omega)}/s = 1/(1000 timesteps): no gravity, stiffness or damping"
     lo, hi = np.empty(nv), np.empty(nv)
     for j in range(nv):
         jnt = int(model.dof_jntid[j])
@@ -227,9 +229,9 @@ def derived_scales(model: mujoco.MjModel) -> Scales:
     half = 0.5 * (hi - lo)
     u = units(model)
     samples_why = (f"q within the joint ranges or ±π rad (hinge) / ±L (slide); q̇ ±ω·q_half, "
-                   f"q̈ ±ω²·q_half: q̇ half-range {', '.join(f'{x:.3g}' for x in omega * half)} {u['v']}")
+                   f"q̈ ±ω²·q_half: q̇ half-range {nums(omega * half)} {u['v']}")
     force = Mjj * omega ** 2 * qc
-    force_why = (f"M_jj ω² q_j (q_j = 1 rad or L): {', '.join(f'{x:.3g}' for x in force)} {u['force']}")
+    force_why = (f"M_jj ω² q_j (q_j = 1 rad or L): {nums(force)} {u['force']}")
     return Scales(lo, hi, omega * half, omega ** 2 * half, force, omega, length,
                   {"samples": samples_why, "force": force_why, "omega": omega_why, "length": length_why})
 
@@ -270,11 +272,11 @@ def probe_scales(plant) -> Scales:
         sq, sv, sa = (float(x) for x in sample)
         if nominal is None:
             rq = rv = ra = np.ones(plant.nv)
-            why["samples"] = f"{name}.SAMPLE_SCALE {tuple(sample)} (fixed)"
+            why["samples"] = f"{name}.SAMPLE_SCALE ({nums(sample)}) (fixed)"
         else:
             rq = (d.q_high - d.q_low) / (nominal.q_high - nominal.q_low)
             rv, ra = d.v_half / nominal.v_half, d.a_half / nominal.a_half
-            why["samples"] = (f"{name}.SAMPLE_SCALE (±{sq:.4g}, ±{sv:.4g}, ±{sa:.4g}) of its nominal model, × this "
+            why["samples"] = (f"{name}.SAMPLE_SCALE (±{num(sq)}, ±{num(sv)}, ±{num(sa)}) of its nominal model, × this "
                               f"model's derived ranges / nominal: q {_ratios(rq)}, q̇ {_ratios(rv)}, q̈ {_ratios(ra)}")
         q_high = sq * rq
         q_low = -q_high
@@ -282,15 +284,15 @@ def probe_scales(plant) -> Scales:
     if force is not None:
         if nominal is None:
             f = np.full(plant.nv, float(force))
-            why["force"] = f"{name}.FORCE_SCALE {float(force):g} (fixed)"
+            why["force"] = f"{name}.FORCE_SCALE {num(float(force))} (fixed)"
         else:
             r = d.force / nominal.force
             f = float(force) * r
-            why["force"] = (f"{name}.FORCE_SCALE {float(force):g} of its nominal model × derived force / nominal "
-                            f"{_ratios(r)} = {', '.join(f'{x:.4g}' for x in f)} {units(plant.model)['force']}")
+            why["force"] = (f"{name}.FORCE_SCALE {num(float(force))} of its nominal model × derived force / nominal "
+                            f"{_ratios(r)} = {nums(f)} {units(plant.model)['force']}")
     return Scales(q_low, q_high, v_half, a_half, f, d.omega, d.length, why)
 
 
 def _ratios(r: np.ndarray) -> str:
     r = np.asarray(r, dtype=float)
-    return f"{r[0]:.4g}" if np.all(r == r[0]) else "(" + ", ".join(f"{x:.4g}" for x in r) + ")"
+    return num(r[0]) if np.all(r == r[0]) else f"({nums(r)})"

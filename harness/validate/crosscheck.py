@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from el_harness.numfmt import num
 from el_harness.sim import capi, engine
 from el_harness.validate import checks
 from el_harness.validate.checks import CheckResult, Control, scaled_errors
@@ -199,8 +200,8 @@ def compare(plant: Plant, s: EngineSamples) -> list[CheckResult]:
         scale, scale_name, unit = scales["M" if name == "mass_matrix" else "F"]
         abs_err, rel_err = scaled_errors(nominal[name], expected, scale)
         threshold = TOLERANCE * scale
-        derivation = (f"tolerance {threshold:.2g} {unit} = {TOLERANCE_EPS:g} × eps × {scale_name} "
-                      f"({scale:.4g} {unit})")
+        derivation = (f"tolerance {num(threshold)} {unit} = {num(TOLERANCE_EPS)} × eps × {scale_name} "
+                      f"({num(scale)} {unit})")
         pname = plant.module.NEGATIVE_CONTROL_PARAM[name]
         target = checks.CONTROL_MULTIPLE * threshold
         bad_params, bad_terms, change = sized_perturbation(plant, s, pname, name, nominal[name], target, probes)
@@ -208,9 +209,9 @@ def compare(plant: Plant, s: EngineSamples) -> list[CheckResult]:
             bad = bad_terms[name]
             c_abs, c_rel = scaled_errors(bad, expected, scale)
             old, new = getattr(plant.params, pname), getattr(bad_params, pname)
-            moved = f"relatively by {(new - old) / old:.3g}" if old != 0 else f"from 0 to {new:.3g}"
-            desc = (f"{pname} moved {moved}: changes {name} by {change:.3g} {unit} "
-                    f"= {change / threshold:.2f} × the detection threshold")
+            moved = f"relatively by {num((new - old) / old)}" if old != 0 else f"from 0 to {num(new)}"
+            desc = (f"{pname} moved {moved}: changes {name} by {num(change)} {unit} "
+                    f"= {num(change / threshold)} × the detection threshold")
             failed = not c_rel <= TOLERANCE
         else:
             c_abs = c_rel = 0.0

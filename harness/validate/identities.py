@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from el_harness.numfmt import num
 from el_harness.sim import engine
 from el_harness.validate import checks
 from el_harness.validate.checks import EPS, CheckResult, Control
@@ -115,12 +116,12 @@ def check_spd(plant: Plant, s: EngineSamples) -> CheckResult:
     bad[:, -1, -1] *= -1.0  # indefinite: one diagonal entry negated
     _, _, clam, _, cok = _spd_metrics(bad, scale)
     failed = not cok and (plant.nv == 1 or not aok)
-    desc = (f"M[0, {plant.nv - 1}] moved by {checks.CONTROL_MULTIPLE:g} × the detection threshold "
-            f"({checks.CONTROL_MULTIPLE * threshold:.2g} {unit}); and last diagonal entry negated "
-            f"(min eigenvalue {clam:.3g})") if plant.nv > 1 else f"diagonal negated (min eigenvalue {clam:.3g})"
+    desc = (f"M[0, {plant.nv - 1}] moved by {num(checks.CONTROL_MULTIPLE)} × the detection threshold "
+            f"({num(checks.CONTROL_MULTIPLE * threshold)} {unit}); and last diagonal entry negated "
+            f"(min eigenvalue {num(clam)})") if plant.nv > 1 else f"diagonal negated (min eigenvalue {num(clam)})"
     control = Control(desc, ca, cr, failed=failed)
-    derivation = (f"tolerance {threshold:.2g} {unit} = {SPD_TOLERANCE_EPS:g} × eps × max|M| "
-                  f"({scale:.4g} {unit}); min eigenvalue > 0")
+    derivation = (f"tolerance {num(threshold)} {unit} = {num(SPD_TOLERANCE_EPS)} × eps × max|M| "
+                  f"({num(scale)} {unit}); min eigenvalue > 0")
     return CheckResult("spd", a, r, SPD_TOLERANCE, SPD_REASON, ok, control, Ms.shape[0],
                        extra={"what": "M symmetric positive definite (engine and analytic)",
                               "min_eigenvalue": lam, "min_eigenvalue_ratio": ratio},
@@ -168,17 +169,17 @@ def check_skew(plant: Plant, s: EngineSamples) -> CheckResult:
         ca = float(np.abs(_sym(Mdot - 2 * Cbad)).max())
         cr = ca / scale
         same = float(np.abs(np.einsum("nij,nj->ni", Cbad - C, s.qvel)).max())
-        desc = (f"C moved by {delta:.3g} × ({plant.module.C_CONTROL_DESCRIPTION} − C): "
-                f"{checks.CONTROL_MULTIPLE:g} × the detection threshold")
+        desc = (f"C moved by {num(delta)} × ({plant.module.C_CONTROL_DESCRIPTION} − C): "
+                f"{num(checks.CONTROL_MULTIPLE)} × the detection threshold")
         failed = not cr <= tol
     else:
         ca = cr = same = 0.0
         desc = "the control C equals C at these samples: no control"
         failed = False
     control = Control(desc, ca, cr, failed=failed)
-    derivation = (f"tolerance {threshold:.2g} {unit} = {SKEW_MARGIN:g} × (rounding {rounding:.2g} "
-                  f"[12 eps max|M| ({Mmax:.4g}) / h] + truncation {truncation:.2g} [step doubling]), "
-                  f"h = {h:.3g} s; relative to max(|Ṁ|, |2C|, max|M| × rate) = {scale:.4g} {unit}")
+    derivation = (f"tolerance {num(threshold)} {unit} = {num(SKEW_MARGIN)} × (rounding {num(rounding)} "
+                  f"[12 eps max|M| ({num(Mmax)}) / h] + truncation {num(truncation)} [step doubling]), "
+                  f"h = {num(h)} s; relative to max(|Ṁ|, |2C|, max|M| × rate) = {num(scale)} {unit}")
     return CheckResult("skew", a, r, tol, SKEW_REASON, r <= tol, control, s.qpos.shape[0],
                        extra={"what": "Ṁ − 2C skew-symmetric (|N + Nᵀ|, relative to max |Ṁ|, |2C|, |M| × rate)",
                               "control_cqdot_difference": same, "step": h},
@@ -250,18 +251,18 @@ def check_power(plant: Plant, seed: int) -> CheckResult:
         frac = checks.CONTROL_MULTIPLE * threshold / term_max
         ca = float(np.abs(D1 - (P - frac * terms[:, drop])).max())
         cr = ca / scale
-        desc = (f"{what} power scaled by (1 − {frac:.3g}): changes the balance by "
-                f"{checks.CONTROL_MULTIPLE:g} × the detection threshold")
+        desc = (f"{what} power scaled by (1 − {num(frac)}): changes the balance by "
+                f"{num(checks.CONTROL_MULTIPLE)} × the detection threshold")
         failed = not cr <= tol
     else:
         ca = cr = 0.0
         desc = f"no {what} power along the trajectory: no control"
         failed = False
     control = Control(desc, ca, cr, failed=failed)
-    derivation = (f"tolerance {threshold:.2g} W = {POWER_MARGIN:g} × (rounding {rounding:.2g} "
-                  f"[6 eps max|E| ({Emax:.4g} J) / h] + truncation {truncation:.2g} [step doubling]), "
-                  f"h = {h:.3g} s, dt = {model.opt.timestep:.3g} s; relative to the largest power term "
-                  f"{scale:.4g} W")
+    derivation = (f"tolerance {num(threshold)} W = {num(POWER_MARGIN)} × (rounding {num(rounding)} "
+                  f"[6 eps max|E| ({num(Emax)} J) / h] + truncation {num(truncation)} [step doubling]), "
+                  f"h = {num(h)} s, dt = {num(model.opt.timestep)} s; relative to the largest power term "
+                  f"{num(scale)} W")
     return CheckResult("power_balance", a_err, r_err, tol, POWER_REASON,
                        r_err <= tol, control, POWER_STEPS,
                        extra={"what": "d(T+V)/dt = q̇ᵀ(actuator + applied + damper), MuJoCo energy",

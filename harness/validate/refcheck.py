@@ -31,6 +31,7 @@ import time
 import mujoco
 import numpy as np
 
+from el_harness.numfmt import num
 from el_harness.errors import ModelError
 from el_harness.sim import engine
 from el_harness.validate import reference
@@ -341,13 +342,13 @@ def compare_mass_bias(ref, qpos, qvel, M, bias, nominal=None, label="engine") ->
     ctl = reference.evaluate(ref, qpos, qvel, pin_model=_perturbed_armature(ref, k, delta), what=("M",))
     out.append(_result("mass_matrix", f"M(q): {label} vs Pinocchio CRBA (armature included)", M, nom.M, sM,
                        TOLERANCE, REASON, ctl.M,
-                       f"reference armature of {_dof_name(ref.mj, k)} + {delta:.3g} "
+                       f"reference armature of {_dof_name(ref.mj, k)} + {num(delta)} "
                        f"(2x tolerance x max|M|)"))
     sb = _bias_scale(nom, qvel)
     b, eps = _bias_body(ref, qpos, qvel, nom, sb)
     if math.isfinite(eps):
         ctl_b = reference.evaluate(ref, qpos, qvel, pin_model=_perturbed_inertia(ref, b, eps), what=("bias",)).bias
-        desc = f"reference inertia of body {_body_name(ref.mj, b)!r} scaled by 1 + {eps:.3g} (2x threshold)"
+        desc = f"reference inertia of body {_body_name(ref.mj, b)!r} scaled by 1 + {num(eps)} (2x threshold)"
     else:
         ctl_b, desc = None, f"scaling body {_body_name(ref.mj, b)!r} changes no bias force: cannot be tested"
     check = _result("bias", f"C(q,q̇)q̇ + G(q): {label} vs Pinocchio RNEA", bias, nom.bias, sb,
@@ -397,7 +398,7 @@ def compare_passive(model, qpos, qvel, spring, damper, label="engine"):
         ctl = rs + rd + eps * unit
         name = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, idx) or f"joint {idx}") if kind == "stiffness" \
             else _dof_name(model, idx)
-        desc = f"{kind} of {name} + {eps:.3g} in the reference (2x threshold)"
+        desc = f"{kind} of {name} + {num(eps)} in the reference (2x threshold)"
     else:
         ctl, desc = None, "no spring or damper acts at the sampled states: cannot be tested"
     return _result("passive", f"joint springs + dampers: {label} vs −k(q − q_spring) − b q̇",
@@ -424,7 +425,7 @@ def compare_dynamics(ref, es: EngineStates) -> list[CheckResult]:
         ctl = reference.evaluate(ref, q, v, qacc=a, pin_model=_perturbed_armature(ref, k, delta), what=())
         out.append(_result("inverse_dynamics", what_i, es.inverse, inv_ref, s_inv, TOLERANCE, REASON,
                            ctl.inverse - es.passive,
-                           f"reference armature of {_dof_name(ref.mj, k)} + {delta:.3g} (2x threshold)"))
+                           f"reference armature of {_dof_name(ref.mj, k)} + {num(delta)} (2x threshold)"))
     else:
         out.append(_result("inverse_dynamics", what_i, es.inverse, inv_ref, s_inv, TOLERANCE, REASON, None,
                            "no acceleration at the sampled states: cannot be tested"))
@@ -441,7 +442,7 @@ def compare_dynamics(ref, es: EngineStates) -> list[CheckResult]:
         delta = eps * d0
         ctl = reference.evaluate(ref, q, v, tau=es.tau, pin_model=_perturbed_armature(ref, k, delta), what=())
         out.append(_result("forward_dynamics", what_f, es.forward, nom.forward, s_fwd, TOLERANCE, REASON,
-                           ctl.forward, f"reference armature of {_dof_name(ref.mj, k)} + {delta:.3g} "
+                           ctl.forward, f"reference armature of {_dof_name(ref.mj, k)} + {num(delta)} "
                            "(2x threshold, linearised)", extra))
     else:
         out.append(_result("forward_dynamics", what_f, es.forward, nom.forward, s_fwd, TOLERANCE, REASON,
@@ -604,24 +605,24 @@ def twin_checks(plant, ref: reference.Reference, qpos, qvel, qacc) -> tuple[list
         ctl = reference.evaluate(ref, qpos, qvel, qacc=qacc, pin_model=_perturbed_armature(ref, k, delta), what=())
         checks.append(_result("inverse_dynamics", "M q̈ + C q̇ + G − passive: twin vs Pinocchio RNEA − springs/dampers",
                               inv_twin, inv_ref, s_inv, TOLERANCE, REASON, ctl.inverse - rs - rd,
-                              f"reference armature of {_dof_name(model, k)} + {delta:.3g} (2x threshold)"))
+                              f"reference armature of {_dof_name(model, k)} + {num(delta)} (2x threshold)"))
     return checks, notes
 
 
 def format_text(r: ReferenceReport) -> str:
     """The report as a table per pair, notes after."""
-    def fmt(x):
-        return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.2e}"
+    def fmt(x):  # NaN: not computed (no sample to compare)
+        return num(None if isinstance(x, float) and math.isnan(x) else x)
     lines = [f"{r.source}: nv={r.nv}, against Pinocchio {_pin_version()} built from the compiled model "
-             f"({r.sampling['states']} states, seed {r.sampling['seed']}, {r.seconds:.2f} s)"]
+             f"({r.sampling['states']} states, seed {r.sampling['seed']}, {num(r.seconds, 's')})"]
     for pair, checks in r.pairs.items():
         lines.append(f"  [{pair}]")
-        lines.append(f"  {'check':<17} {'max abs':>9} {'max rel':>9} {'tol':>8}  {'result':<6}  negative control")
+        lines.append(f"  {'check':<17} {'max abs':>9} {'max rel':>9} {'tol':>9}  {'result':<6}  negative control")
         for c in checks:
             ctl = c.control
             verdict = "fails, as required" if ctl.failed else "PASSES: check cannot detect it"
             lines.append(f"  {c.name:<17} {fmt(c.max_abs_error):>9} {fmt(c.max_rel_error):>9} "
-                         f"{c.tolerance:>8.0e}  {'pass' if c.passed else 'FAIL':<6}  "
+                         f"{num(c.tolerance):>9}  {'pass' if c.passed else 'FAIL':<6}  "
                          f"{ctl.description}: rel {fmt(ctl.max_rel_error)} ({verdict})")
         for c in checks:
             lines.append(f"    {c.name}: relative to {c.extra.get('scale')}; tolerance: {c.reason}")
