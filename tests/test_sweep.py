@@ -26,7 +26,8 @@ plots = false
 "controller.epsilon" = [0.002, 0.05]
 "disturbance.mismatch.mass_scale" = [1.0, 1.2]
 """
-MEASURED = ("wall_time", "log")  # differ between two executions of the same run
+MEASURED = ("wall_time_share", "log")  # differ between two executions of the same run
+HOW = ("batch_size",)  # how a run was executed, not what it gave
 
 
 def write_spec(tmp_path, text=SMALL, name="small.toml"):
@@ -36,7 +37,11 @@ def write_spec(tmp_path, text=SMALL, name="small.toml"):
 
 
 def table(out):
-    return [{k: v for k, v in row.items() if k not in MEASURED} for row in map(json.loads, open(out / "results.jsonl"))]
+    return [{k: v for k, v in row.items() if k not in MEASURED + HOW} for row in map(json.loads, open(out / "results.jsonl"))]
+
+
+def rows(out):
+    return [json.loads(line) for line in open(out / "results.jsonl")]
 
 
 @pytest.fixture(scope="module")
@@ -88,6 +93,21 @@ def test_batched_and_one_by_one_sweeps_give_the_same_table(local_run, tmp_path):
     assert one.batch_size == 1
     sweep.run_sweep(one, tmp_path / "one", workers=2)
     assert table(tmp_path / "one") == table(out)
+    assert {r["batch_size"] for r in rows(tmp_path / "one")} == {1} and {r["batch_size"] for r in rows(out)} == {4}
+
+
+def test_a_batched_runs_wall_time_is_named_its_share_of_its_batch(local_run):
+    """Issue #17: a batched row's time is its batch's divided among the batch (runs stepped together
+    have no time of their own): equal within a batch, with the batch's size beside it."""
+    _, out, _ = local_run
+    table_rows = rows(out)
+    assert all("wall_time" not in r for r in table_rows)
+    for h in (5e-6, 1e-2):  # one batch per timestep (test_engine_runs_sharing_a_model_are_planned_as_batches)
+        batch = [r for r in table_rows if r["simulation.timestep"] == h]
+        assert {r["batch_size"] for r in batch} == {len(batch)} == {4}
+        assert len({r["wall_time_share"] for r in batch}) == 1 and batch[0]["wall_time_share"] > 0
+    csv_header = (out / "results.csv").read_text().splitlines()[0].split(",")
+    assert "wall_time_share" in csv_header and "batch_size" in csv_header
 
 
 def test_resume_runs_only_what_is_missing(local_run, tmp_path):

@@ -97,7 +97,7 @@ def test_a_prepended_grid_value_moves_the_indexes_and_loses_no_row(out):
     for r in new:
         assert Path(r["log"]).is_file() and Path(r["log"]).name == f"{r['index']:05d}-{r['key']}.mcap"
     for r in new[1:]:  # reused, not rerun
-        assert r["wall_time"] == old[r["controller.epsilon"]]["wall_time"]
+        assert r["wall_time_share"] == old[r["controller.epsilon"]]["wall_time_share"]
     csv_rows = sweeptable.read_csv(out / "results.csv")
     assert [int(r["index"]) for r in csv_rows] == [0, 1, 2]
 
@@ -119,7 +119,7 @@ def test_a_run_whose_log_was_deleted_runs_again(out):
     assert all(Path(r["log"]).is_file() for r in new)
     assert (summary["skipped"], summary["executed"], summary["log_missing"]) == (1, 1, 1)
     assert [r["key"] for r in new] == [r["key"] for r in old]
-    assert new[0]["wall_time"] == old[0]["wall_time"]
+    assert new[0]["wall_time_share"] == old[0]["wall_time_share"]
 
 
 def test_a_changed_collect_list_is_refused_and_out_is_untouched(out):

@@ -117,20 +117,24 @@ def log_file(log_dir: str, item: RunItem) -> Path:
     return Path(log_dir) / f"{item.index:05d}-{item.key}.mcap"
 
 
-def _row(item: RunItem, status: str, message: str, *, t_end=None, steps=None, wall=None, log=None,
+def _row(item: RunItem, status: str, message: str, *, t_end=None, steps=None, wall=None, batch=None, log=None,
          metrics: dict | None = None, collect=(), final: bool = True) -> dict:
     row = {"index": item.index, "key": item.key, **item.values, "status": status, "message": message,
-           "t_end": t_end, "steps": steps, "wall_time": wall, "log": log}
+           "t_end": t_end, "steps": steps, "wall_time_share": wall, "batch_size": batch, "log": log}
     if metrics is not None:
         row.update(sweeptable.flatten_metrics(metrics, collect))
     row["final"] = final
     return row
 
 
-def _result_row(item: RunItem, result, collect) -> dict:
+def _result_row(item: RunItem, result, collect, batch: int) -> dict:
+    """A finished run's row. ``batch``: the simulations stepped together with it (1: alone). A
+    batched run has no wall time of its own (its batch steps every simulation at once):
+    ``batch_backend.run_batch`` gives each run the batch's time divided by ``batch``, the same
+    share for every run of the batch, named as such."""
     return _row(item, result.status, result.message, t_end=result.t_end, steps=result.steps,
-                wall=result.metrics.get("wall_time"), log=result.log, metrics=result.metrics, collect=collect,
-                final=result.status != "interrupted")
+                wall=result.metrics.get("wall_time"), batch=batch, log=result.log, metrics=result.metrics,
+                collect=collect, final=result.status != "interrupted")
 
 
 def _one_line(exc: BaseException) -> str:
@@ -165,7 +169,7 @@ def execute(task: Task) -> list[dict]:
         except Exception:  # noqa: BLE001 - one by one below, so each run reports its own error
             pass
         else:
-            return rows + [_result_row(item, r, task.collect) for (item, _), r in zip(ready, results)]
+            return rows + [_result_row(item, r, task.collect, len(ready)) for (item, _), r in zip(ready, results)]
     for item, sc in ready:
         if signals.latched():
             rows.append(_interrupted(item))
@@ -175,7 +179,7 @@ def execute(task: Task) -> list[dict]:
         except Exception as exc:  # noqa: BLE001
             rows.append(error_row(item, exc))
         else:
-            rows.append(_result_row(item, result, task.collect))
+            rows.append(_result_row(item, result, task.collect, 1))
     return rows
 
 

@@ -38,9 +38,16 @@ however it dies, so a crashed sweep leaves none behind; the holder removes the f
 
 Columns: ``index``, ``key`` (see above), one column per varied parameter (its dotted key),
 ``status`` (completed | diverged | boundary | interrupted | error), ``message``, ``t_end`` [s],
-``steps``, ``wall_time`` [s], ``log`` (the run's MCAP) and the collected metrics, a list
-flattened to one column per output (``max_abs_error[0]``). JSON lines also carry ``final``.
-CSV cells: floats as ``repr``, None empty, lists as JSON.
+``steps``, ``wall_time_share`` [s], ``batch_size``, ``log`` (the run's MCAP) and the collected
+metrics, a list flattened to one column per output (``max_abs_error[0]``). JSON lines also carry
+``final``. CSV cells: floats as ``repr``, None empty, lists as JSON.
+
+``wall_time_share`` is the run's share of the wall time spent stepping it: a run stepped alone
+(``batch_size`` 1) has its own; the ``batch_size`` runs of one ``mujoco.batch`` are stepped
+together, so each gets the batch's time divided by ``batch_size`` (equal for all of them, a
+run that stopped early included); the batch's time is ``wall_time_share × batch_size``. Neither
+includes compiling, loading the plants or writing the table. A collected ``wall_time`` metric
+(and ``steps_per_second``) is the same share. Empty for a run that produced no result.
 """
 
 from __future__ import annotations
@@ -71,7 +78,7 @@ FILES = (MANIFEST, RESULTS_JSONL, RESULTS_CSV, SUPERSEDED)
 """What a sweep reads and rewrites in OUT: regular files when present."""
 FOLDERS = ("logs", "plots")
 MANIFEST_FORMAT = 1
-FIXED_COLUMNS = ("index", "key", "status", "message", "t_end", "steps", "wall_time", "log")
+FIXED_COLUMNS = ("index", "key", "status", "message", "t_end", "steps", "wall_time_share", "batch_size", "log")
 STATUSES = ("completed", "diverged", "boundary", "interrupted", "error")
 
 

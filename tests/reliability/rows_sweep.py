@@ -294,7 +294,7 @@ def row_sweep_tables(workdir: Path, n: int = 200, seed: int = 0) -> dict:
                 rows = _rows(out)
                 ok = (s["executed"] == len(want["rerun"]) and s["skipped"] == 3 - len(want["rerun"])
                       and [r["index"] for r in rows] == [0, 1, 2] and all(r["status"] == "completed" for r in rows)
-                      and all(r["wall_time"] == pristine[r["index"]]["wall_time"]
+                      and all(r["wall_time_share"] == pristine[r["index"]]["wall_time_share"]
                               for r in rows if r["index"] not in want["rerun"])
                       and all(Path(r["log"]).is_file() for r in rows))
                 rec.update(executed=s["executed"], skipped=s["skipped"])
@@ -402,7 +402,7 @@ def row_sweep_resume(workdir: Path, n: int = 30, seed: int = 0) -> dict:
                       and all(r["status"] == "completed" and r["final"] for r in rows)
                       and all(Path(r["log"]).is_file() and Path(r["log"]).name == f"{r['index']:05d}-{r['key']}.mcap"
                               for r in rows)
-                      and all(r["wall_time"] == before[v]["wall_time"] and r["key"] == before[v]["key"]
+                      and all(r["wall_time_share"] == before[v]["wall_time_share"] and r["key"] == before[v]["key"]
                               for r, v in zip(rows, got) if v in reused)
                       and {r["key"] for r in before.values()} <= {r["key"] for r in rows + moved})
                 totals["reused"] += len(reused)
