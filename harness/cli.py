@@ -176,7 +176,8 @@ def cmd_replay(args) -> int:
         plots.check_channels(data.channels)
         plot_dir = output_dir(args.plot, "--plot")
         title = out["summary"]["scenario"] or path.stem
-        out["figures"] = [str(p) for p in plots.standard_figures(data.channels, title, plot_dir)]
+        figures = plots.standard_figures(data.channels, title, plot_dir, data.attachments.get("model.xml"))
+        out["figures"] = [str(p) for p in figures]
     rc = 0
     if args.verify:
         out["verify"] = replay.verify(path)

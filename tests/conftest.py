@@ -55,3 +55,22 @@ def same_bits(a, b) -> bool:
     if isinstance(a, float):
         return a != a and b != b or struct.pack("<d", a) == struct.pack("<d", b)
     return a == b
+
+
+SAMPLE_RUNS = {"arm-nfctsm": "arm-nfctsm", "car-funnel-blr2018": "car-funnel-blr2018",
+               "pendulum-pd-gravity": str(ROOT / "examples" / "pendulum-pd-gravity.toml")}
+"""Logs of three kinds: a band and two outputs (hinges); a funnel ψ and one output (a slide); a
+plug-in law without a band (a plug-in plant, one hinge)."""
+
+
+@pytest.fixture(scope="session")
+def sample_logs(tmp_path_factory):
+    """name -> path of a 50 ms engine log of each of ``SAMPLE_RUNS``."""
+    from el_harness.sim import runner, scenario
+
+    folder = tmp_path_factory.mktemp("sample_logs")
+    out = {}
+    for name, source in SAMPLE_RUNS.items():
+        sc = scenario.load(source, ["logging.enabled=true"], duration=0.05)
+        out[name] = runner.run(sc, "engine", log_file=folder / f"{name}.mcap").log
+    return out
