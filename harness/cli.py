@@ -105,11 +105,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("replay", help="summarise, plot or re-verify a run log",
                         description="Print a log's scenario, status, metrics and channel counts (from the "
-                                    "MCAP summary section), draw its figures, or re-run it from its own "
-                                    "scenario record and MJCF and compare every logged signal.")
+                                    "MCAP summary section), draw its figures, write a Foxglove layout for it, or "
+                                    "re-run it from its own scenario record and MJCF and compare every logged signal.")
     rp.add_argument("log", help="an .mcap written by harness run")
     rp.add_argument("--plot", metavar="DIR", help="draw the standard figures into DIR")
     rp.add_argument("--verify", action="store_true", help="re-run and compare every logged signal")
+    rp.add_argument("--foxglove-layout", metavar="FILE",
+                    help="write a Foxglove layout made for this log's channels (errors with ±rho and ±psi where "
+                         "present, inputs, controller internals, events) to FILE, a new file")
+    rp.add_argument("--force", action="store_true", help="let --foxglove-layout replace an existing regular file")
     rp.add_argument("--json", action="store_true")
     rp.set_defaults(func=cmd_replay)
 
@@ -166,7 +170,17 @@ def cmd_replay(args) -> int:
     path = Path(args.log)
     if not path.is_file():
         raise LogError(f"log not found: {path}")
+    if args.force and not args.foxglove_layout:
+        raise InputError("--force is only used with --foxglove-layout")
+    if args.foxglove_layout:
+        from el_harness.safeout import check_target
+
+        check_target(Path(args.foxglove_layout), force=args.force)  # before anything runs
     out = {"summary": replay.summary(path)}
+    if args.foxglove_layout:
+        from el_harness import foxglove
+
+        out["foxglove_layout"] = str(foxglove.write(path, args.foxglove_layout, force=args.force))
     if args.plot:
         from el_harness import plots
         from el_harness.log import read_log
@@ -199,6 +213,8 @@ def cmd_replay(args) -> int:
             print(f"    {line}")
     for f in out.get("figures", []):
         print(f"  figure {f}")
+    if "foxglove_layout" in out:
+        print(f"  foxglove layout {out['foxglove_layout']}")
     if "verify" in out:
         v = out["verify"]
         if v["versions_differ"]:

@@ -7,7 +7,6 @@ import io
 import json
 import math
 import os
-import re
 import signal as signals
 import subprocess
 import sys
@@ -662,28 +661,3 @@ def test_disk_full_on_a_small_tmpfs(tmp_path):
         del w
     finally:
         subprocess.run(["umount", "-l", str(mnt)], check=False)
-
-
-# --- Foxglove layout ------------------------------------------------------------------------
-
-def test_foxglove_layout_plots_fields_the_log_has():
-    layout = json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
-    panels = layout["configById"]
-
-    def leaves(node):
-        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
-
-    assert sorted(leaves(layout["layout"])) == sorted(panels)  # every panel placed, none dangling
-    paths = []
-    for pid, cfg in panels.items():
-        kind = pid.split("!")[0]
-        assert kind in ("Plot", "RosOut"), pid  # RosOut is Foxglove's id for the Log panel
-        if kind == "RosOut":
-            assert cfg["topicToRender"] == "/events"
-        else:
-            paths += [p["value"] for p in cfg["paths"]]
-    for path in paths:
-        topic, field, index = re.fullmatch(r"(/\w+)\.(\w+)\[(\d+)\]", path).groups()
-        assert int(index) < CHANNELS[topic][field], path
-    assert {"/tracking.e[0]", "/tracking.rho[0]", "/control.u[0]", "/control.u[1]", "/internals.xi[0]",
-            "/internals.xi[1]", "/internals.theta_hat[0]"} <= set(paths)

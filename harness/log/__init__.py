@@ -12,8 +12,8 @@
 Modules: :mod:`el_harness.log.format` (the format: JSON messages with Foxglove-plottable
 schemas, exact float encoding, CRC coverage), :mod:`el_harness.log.writer` (writing, crash
 safety), :mod:`el_harness.log.reader` (checked reading, the summary, salvage). Every failure is a
-:class:`~el_harness.errors.LogError`. ``docs/foxglove_layout.json`` is a Foxglove layout for
-these logs.
+:class:`~el_harness.errors.LogError`. ``el_harness.foxglove`` (``harness replay LOG
+--foxglove-layout FILE``) writes a Foxglove layout made for any one of these logs.
 """
 
 from el_harness.log.reader import LogData, Salvage, read_log, read_summary, recover

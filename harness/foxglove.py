@@ -1,0 +1,108 @@
+"""Foxglove layouts made for a log: ``harness replay LOG --foxglove-layout FILE``.
+
+A layout names message paths (``/tracking.e[1]``), so one written by hand fits only the logs
+whose channels have those fields and widths (``docs/foxglove_layout.json`` once fitted only the
+paper law's two-output runs, and drew +ρ without −ρ). ``layout`` builds one from what a log
+holds (``read_summary``'s channel field widths, no data read): every output's error with ±ρ
+where the law has a band and ±ψ where it has a funnel, every input, one plot per controller
+internal, and the event log.
+
+The JSON is Foxglove's layout file (Layouts → Import from file): ``configById`` (panel id
+``"<panel type>!<name>"`` -> its settings), ``layout`` (a react-mosaic tree of
+``{"direction", "first", "second", "splitPercentage"}`` whose leaves are panel ids),
+``globalVariables``, ``userNodes``, ``linkedGlobalVariables``, ``playbackConfig``. A Plot path
+``/topic.field[i]`` plots element i of a flat numeric array; ``.@negative`` (one of Foxglove's
+path math modifiers) plots its negative, so ∓ρ needs no extra field in the log. ``RosOut`` is
+the id of Foxglove's Log panel.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from el_harness import safeout
+
+PATH = re.compile(r"(?P<topic>/\w+)\.(?P<field>\w+)\[(?P<index>\d+)\](?P<modifier>\.@\w+)?")
+"""The message paths this module writes (``layout_paths`` parses them back)."""
+
+_PLOT = {"showXAxisLabels": True, "showYAxisLabels": True, "showLegend": True, "legendDisplay": "floating",
+         "showPlotValuesInLegend": False, "isSynced": True, "xAxisVal": "timestamp", "sidebarDimension": 240}
+"""The settings of every plot panel (Foxglove's own defaults but a floating legend); ``isSynced``
+keeps the panels on one time axis."""
+
+
+def _path(topic: str, field: str, index: int, label: str, negative: bool = False) -> dict:
+    value = f"{topic}.{field}[{index}]" + (".@negative" if negative else "")
+    return {"value": value, "enabled": True, "timestampMethod": "receiveTime", "label": label}
+
+
+def _plot(title: str, paths: list[dict]) -> dict:
+    return {"title": title, "paths": paths, **_PLOT}
+
+
+def _elements(topic: str, field: str, width: int) -> list[dict]:
+    return [_path(topic, field, i, f"{field}[{i}]") for i in range(width)]
+
+
+def _column(ids: list[str]):
+    """Panels stacked top to bottom in equal heights."""
+    if len(ids) == 1:
+        return ids[0]
+    return {"direction": "column", "splitPercentage": round(100 / len(ids), 3), "first": ids[0],
+            "second": _column(ids[1:])}
+
+
+def layout(fields: dict[str, dict[str, int]]) -> dict:
+    """The layout for a log whose data channels have ``fields`` (topic -> field -> width).
+
+    Left: the tracking errors (with ±ρ, ±ψ) above the inputs; right: one plot per field of
+    ``/internals`` (ψ drawn with the errors instead) above the event log.
+    """
+    tracking, control, internals = fields.get("/tracking", {}), fields.get("/control", {}), fields.get("/internals", {})
+    panels: dict[str, dict] = {}
+    errors = _elements("/tracking", "e", tracking.get("e", 0))
+    title = "Tracking error e"
+    if "rho" in tracking:
+        errors += [_path("/tracking", "rho", 0, "+rho"), _path("/tracking", "rho", 0, "-rho", negative=True)]
+        title += " and band ±rho"
+    if "psi" in internals:
+        errors += [_path("/internals", "psi", 0, "+psi"), _path("/internals", "psi", 0, "-psi", negative=True)]
+        title += " and funnel ±psi"
+    panels["Plot!tracking"] = _plot(title, errors)
+    panels["Plot!control"] = _plot("Control u", _elements("/control", "u", control.get("u", 0)))
+    right = []
+    for name, width in internals.items():
+        if name == "psi":
+            continue
+        pid = f"Plot!{name}"
+        panels[pid] = _plot(name, _elements("/internals", name, width))
+        right.append(pid)
+    panels["RosOut!events"] = {"title": "Events", "topicToRender": "/events", "searchTerms": [], "minLogLevel": 1}
+    right.append("RosOut!events")
+    tree = {"direction": "row", "splitPercentage": 60, "first": _column(["Plot!tracking", "Plot!control"]),
+            "second": _column(right)}
+    return {"configById": panels, "globalVariables": {}, "userNodes": {}, "linkedGlobalVariables": [],
+            "playbackConfig": {"speed": 1}, "layout": tree}
+
+
+def layout_paths(data: dict) -> list[str]:
+    """Every message path a layout's plot panels draw (what must exist in the log)."""
+    return [p["value"] for pid, cfg in data["configById"].items() if pid.startswith("Plot!") for p in cfg["paths"]]
+
+
+def text(data: dict) -> str:
+    return json.dumps(data, indent=2, ensure_ascii=False) + "\n"
+
+
+def write(log, path, *, force: bool = False) -> Path:
+    """Writes the layout for ``log`` to ``path`` (``safeout.write_new``: an existing file only with
+    ``force``)."""
+    from el_harness.log import read_summary
+
+    fields = {topic: ch["fields"] for topic, ch in read_summary(log)["channels"].items() if ch["fields"]}
+    body = text(layout(fields)).encode()
+    path = Path(path)
+    safeout.write_new(path, lambda fh: fh.write(body), force=force)
+    return path
