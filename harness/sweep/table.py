@@ -45,9 +45,11 @@ metrics, a list flattened to one column per output (``max_abs_error[0]``). JSON 
 ``wall_time_share`` is the run's share of the wall time spent stepping it: a run stepped alone
 (``batch_size`` 1) has its own; the ``batch_size`` runs of one ``mujoco.batch`` are stepped
 together, so each gets the batch's time divided by ``batch_size`` (equal for all of them, a
-run that stopped early included); the batch's time is ``wall_time_share × batch_size``. Neither
-includes compiling, loading the plants or writing the table. A collected ``wall_time`` metric
-(and ``steps_per_second``) is the same share. Empty for a run that produced no result.
+run that stopped early included); the batch's time is ``wall_time_share × batch_size``. It
+covers the stepping loop only (not loading the plants or writing the table), but the first run
+or batch a worker process steps also pays for numba loading the compiled loop from its cache,
+so compare shares across a worker's later tasks. A collected ``wall_time`` metric (and
+``steps_per_second``) is the same share. Empty for a run that produced no result.
 """
 
 from __future__ import annotations
