@@ -71,7 +71,7 @@ def test_the_library_opened_is_the_one_this_process_mapped_for_the_bindings():
     assert mapped == {path}  # one copy, the bindings' own
 
 
-@pytest.mark.skipif(not hasattr(os, "RTLD_NOLOAD"), reason="the loader check needs RTLD_NOLOAD")
+@pytest.mark.skipif(sys.platform != "linux", reason="the loader check runs on Linux")
 def test_a_copy_of_the_library_the_bindings_did_not_load_is_refused(tmp_path, monkeypatch):
     """A second copy would have its own mjcb_time and code: the check that the file is the
     loaded one must fail for a byte-identical copy elsewhere."""

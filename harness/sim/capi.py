@@ -67,9 +67,9 @@ def library_file(entries, system: str, version: str, folder="the mujoco package 
 def _load_library() -> ctypes.CDLL:
     """The libmujoco the Python bindings loaded (their package folder), opened a second time.
 
-    Where the loader can be asked (``RTLD_NOLOAD``: Linux, macOS), the file must be one this
-    process has already loaded: a second copy of the library would hold its own ``mjcb_time``
-    and its own code, not the bindings'.
+    On Linux the file must be one this process has already loaded (``RTLD_NOLOAD``): a second
+    copy of the library would hold its own ``mjcb_time`` and its own code, not the bindings'.
+    Elsewhere the name alone decides (the check is tested only where it can run here).
     """
     from el_harness.errors import InstallError
 
@@ -79,11 +79,11 @@ def _load_library() -> ctypes.CDLL:
     except OSError as exc:
         raise InstallError(f"MuJoCo's shared library: cannot list {folder}: {exc.strerror or exc}") from None
     path = os.path.join(folder, library_file(entries, platform.system(), mujoco.__version__, folder))
-    mode = ctypes.DEFAULT_MODE | getattr(os, "RTLD_NOLOAD", 0)
+    noload = os.RTLD_NOLOAD if platform.system() == "Linux" else 0
     try:
-        return ctypes.CDLL(path, mode=mode)
+        return ctypes.CDLL(path, mode=ctypes.DEFAULT_MODE | noload)
     except OSError as exc:
-        why = "is not the library the mujoco bindings loaded" if mode & getattr(os, "RTLD_NOLOAD", 0) else "does not load"
+        why = "is not the library the mujoco bindings loaded" if noload else "does not load"
         raise InstallError(f"MuJoCo's shared library {path} {why} ({' '.join(str(exc).split())})") from None
 
 
