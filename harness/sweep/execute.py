@@ -68,6 +68,7 @@ signals.shield_forkserver()  # first: this module is the forkserver's preload (_
 
 from el_harness import _numba_cache, safeout
 from el_harness.log import runlog
+from el_harness.numfmt import num
 from el_harness.sweep import spec as sweepspec, table as sweeptable  # noqa: E402
 from el_harness.errors import HarnessError, InputError  # noqa: E402
 from el_harness.progress import Progress  # noqa: E402
@@ -117,20 +118,24 @@ def log_file(log_dir: str, item: RunItem) -> Path:
     return Path(log_dir) / f"{item.index:05d}-{item.key}.mcap"
 
 
-def _row(item: RunItem, status: str, message: str, *, t_end=None, steps=None, wall=None, log=None,
+def _row(item: RunItem, status: str, message: str, *, t_end=None, steps=None, wall=None, batch=None, log=None,
          metrics: dict | None = None, collect=(), final: bool = True) -> dict:
     row = {"index": item.index, "key": item.key, **item.values, "status": status, "message": message,
-           "t_end": t_end, "steps": steps, "wall_time": wall, "log": log}
+           "t_end": t_end, "steps": steps, "wall_time_share": wall, "batch_size": batch, "log": log}
     if metrics is not None:
         row.update(sweeptable.flatten_metrics(metrics, collect))
     row["final"] = final
     return row
 
 
-def _result_row(item: RunItem, result, collect) -> dict:
+def _result_row(item: RunItem, result, collect, batch: int) -> dict:
+    """A finished run's row. ``batch``: the simulations stepped together with it (1: alone). A
+    batched run has no wall time of its own (its batch steps every simulation at once):
+    ``batch_backend.run_batch`` gives each run the batch's time divided by ``batch``, the same
+    share for every run of the batch, named as such."""
     return _row(item, result.status, result.message, t_end=result.t_end, steps=result.steps,
-                wall=result.metrics.get("wall_time"), log=result.log, metrics=result.metrics, collect=collect,
-                final=result.status != "interrupted")
+                wall=result.metrics.get("wall_time"), batch=batch, log=result.log, metrics=result.metrics,
+                collect=collect, final=result.status != "interrupted")
 
 
 def _one_line(exc: BaseException) -> str:
@@ -165,7 +170,7 @@ def execute(task: Task) -> list[dict]:
         except Exception:  # noqa: BLE001 - one by one below, so each run reports its own error
             pass
         else:
-            return rows + [_result_row(item, r, task.collect) for (item, _), r in zip(ready, results)]
+            return rows + [_result_row(item, r, task.collect, len(ready)) for (item, _), r in zip(ready, results)]
     for item, sc in ready:
         if signals.latched():
             rows.append(_interrupted(item))
@@ -175,7 +180,7 @@ def execute(task: Task) -> list[dict]:
         except Exception as exc:  # noqa: BLE001
             rows.append(error_row(item, exc))
         else:
-            rows.append(_result_row(item, result, task.collect))
+            rows.append(_result_row(item, result, task.collect, 1))
     return rows
 
 
@@ -338,7 +343,7 @@ def _hello(address: str, connection_args: dict, timeout: float) -> None:
     thread.join(timeout + 2.0)  # wait_for ends the thread at the deadline; the margin is its own clean-up
     where = f"the Dask scheduler at {address}"
     if thread.is_alive() or isinstance(box.get("error"), (TimeoutError, asyncio.TimeoutError)):
-        raise InputError(f"{where} did not answer within {timeout:g} s (is it a Dask scheduler, and running?)")
+        raise InputError(f"{where} did not answer within {num(timeout, 's')} (is it a Dask scheduler, and running?)")
     if "error" in box:
         raise InputError(f"cannot reach {where}: {_one_line(box['error'])}")
     reply = box.get("reply")
@@ -717,7 +722,7 @@ def cli_main(args) -> int:
         st = ", ".join(f"{k} {v}" for k, v in summary["status"].items() if v)
         where = f"Dask at {summary['scheduler']}" if summary["scheduler"] else f"{summary['workers'] or 0} local workers"
         print(f"sweep {summary['spec']}: {summary['runs']} runs ({summary['skipped']} already done, "
-              f"{summary['executed']} run now on {where}) in {summary['wall_time']:.1f} s: {st}")
+              f"{summary['executed']} run now on {where}) in {num(summary['wall_time'], 's')}: {st}")
         print(f"  results {summary['results_csv']}, {summary['results_jsonl']}")
         if summary["figures"]:
             print(f"  figures {Path(summary['figures'][0]).parent}/ ({len(summary['figures'])})")
