@@ -42,8 +42,19 @@ def _plot(title: str, paths: list[dict]) -> dict:
     return {"title": title, "paths": paths, **_PLOT}
 
 
-def _elements(topic: str, field: str, width: int) -> list[dict]:
-    return [_path(topic, field, i, f"{field}[{i}]") for i in range(width)]
+def _elements(topic: str, field: str, width: int, have=()) -> list[dict]:
+    """Each element of a field, and of its extremes since the previous message when the log has
+    them (``min_<field>``, ``max_<field>``: the envelope of what the log's rate decimates)."""
+    out = [_path(topic, field, i, f"{field}[{i}]") for i in range(width)]
+    for bound in ("min", "max"):
+        if f"{bound}_{field}" in have:
+            out += [_path(topic, f"{bound}_{field}", i, f"{bound} {field}[{i}]") for i in range(width)]
+    return out
+
+
+def _extremes_of(name: str, fields) -> bool:
+    """Whether ``name`` is the extremes field of another field of the same channel."""
+    return name[:4] in ("min_", "max_") and name[4:] in fields
 
 
 def _column(ids: list[str]):
@@ -62,7 +73,7 @@ def layout(fields: dict[str, dict[str, int]]) -> dict:
     """
     tracking, control, internals = fields.get("/tracking", {}), fields.get("/control", {}), fields.get("/internals", {})
     panels: dict[str, dict] = {}
-    errors = _elements("/tracking", "e", tracking.get("e", 0))
+    errors = _elements("/tracking", "e", tracking.get("e", 0), tracking)
     title = "Tracking error e"
     if "rho" in tracking:
         errors += [_path("/tracking", "rho", 0, "+rho"), _path("/tracking", "rho", 0, "-rho", negative=True)]
@@ -71,13 +82,13 @@ def layout(fields: dict[str, dict[str, int]]) -> dict:
         errors += [_path("/internals", "psi", 0, "+psi"), _path("/internals", "psi", 0, "-psi", negative=True)]
         title += " and funnel ±psi"
     panels["Plot!tracking"] = _plot(title, errors)
-    panels["Plot!control"] = _plot("Control u", _elements("/control", "u", control.get("u", 0)))
+    panels["Plot!control"] = _plot("Control u", _elements("/control", "u", control.get("u", 0), control))
     right = []
     for name, width in internals.items():
-        if name == "psi":
+        if name == "psi" or _extremes_of(name, internals):
             continue
         pid = f"Plot!{name}"
-        panels[pid] = _plot(name, _elements("/internals", name, width))
+        panels[pid] = _plot(name, _elements("/internals", name, width, internals))
         right.append(pid)
     panels["RosOut!events"] = {"title": "Events", "topicToRender": "/events", "searchTerms": [], "minLogLevel": 1}
     right.append("RosOut!events")

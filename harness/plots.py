@@ -87,8 +87,13 @@ def error_figure(channels: dict, title: str, y_units: list):
     rho = tr["rho"][:, 0] if "rho" in tr else None
     psi = channels["/internals"]["psi"][:, 0] if "psi" in channels.get("/internals", {}) else None
     fig, axes = plt.subplots(e.shape[1], 1, figsize=(7, 2.6 * e.shape[1]), squeeze=False)
+    # The largest |e| between two rows (log format 3: the extremes since the previous row).
+    peak = (np.maximum(np.abs(tr["min_e"]), np.abs(tr["max_e"])) if "min_e" in tr and "max_e" in tr else None)
     for i in range(e.shape[1]):
         ax = axes[i, 0]
+        if peak is not None:
+            ax.fill_between(t, np.where(e[:, i] > 0, e[:, i], np.nan), np.where(peak[:, i] > 0, peak[:, i], np.nan),
+                            color="C0", alpha=0.25, lw=0, label="max |e| between rows")
         ax.semilogy(t, np.where(e[:, i] > 0, e[:, i], np.nan), lw=1.2, label=f"|e{i + 1}|")
         if rho is not None:
             ax.semilogy(t, rho, "k--", lw=0.8, label="ρ(t) (band)")
@@ -104,11 +109,16 @@ def error_figure(channels: dict, title: str, y_units: list):
 
 
 def control_figure(channels: dict, title: str, u_units: list):
-    """Each input u_i (symlog: a start spike of 1e5 and a steady input of 1 both readable)."""
+    """Each input u_i (symlog: a start spike of 1e5 and a steady input of 1 both readable), with
+    its envelope between rows where the log has one: a spike shorter than a log period shows."""
     ctl = channels["/control"]
     u = ctl["u"]
     fig, axes = plt.subplots(u.shape[1], 1, figsize=(7, 2.4 * u.shape[1]), squeeze=False)
     for i in range(u.shape[1]):
+        if "min_u" in ctl and "max_u" in ctl:  # the envelope between rows (log format 3)
+            axes[i, 0].fill_between(ctl["t"], ctl["min_u"][:, i], ctl["max_u"][:, i], color="C0", alpha=0.25, lw=0,
+                                    label="min–max between rows")
+            axes[i, 0].legend(loc="upper right", fontsize=8)
         axes[i, 0].plot(ctl["t"], u[:, i], lw=1.0)
         axes[i, 0].set_ylabel(_label(f"u{i + 1}", u_units[i]))
         axes[i, 0].set_yscale("symlog", linthresh=10.0)
