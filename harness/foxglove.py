@@ -80,6 +80,7 @@ def layout(fields: dict[str, dict[str, int]]) -> dict:
         title += " and band ±rho"
     if "psi" in internals:
         errors += [_path("/internals", "psi", 0, "+psi"), _path("/internals", "psi", 0, "-psi", negative=True)]
+        errors += [_path("/internals", f"{b}_psi", 0, f"{b} psi") for b in ("min", "max") if f"{b}_psi" in internals]
         title += " and funnel ±psi"
     panels["Plot!tracking"] = _plot(title, errors)
     panels["Plot!control"] = _plot("Control u", _elements("/control", "u", control.get("u", 0), control))

@@ -95,7 +95,7 @@ def test_unknown_keys_suggest_the_nearest(tables, match):
     ({"disturbance": {"kind": "wind"}}, InvalidParameter, "kind must be one of"),
     ({"disturbance": {"u_max": 0.0}}, InvalidParameter, "u_max"),
     ({"logging": {"enabled": "yes"}}, InputError, "true or false"),
-    ({"model": {"name": "pendulum"}}, InputError, "unknown model"),
+    ({"model": {"name": "no_such_model"}}, InputError, "unknown model"),
     ({"model": {}}, InputError, "needs name"),
 ])
 def test_bad_values_name_the_key(tables, exc, match):

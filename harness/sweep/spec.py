@@ -62,7 +62,7 @@ TOP_KEYS = ("base", "backend", "duration", "log_rate_hz", "scheduler", "workers"
 PARAM_KEYS = ("values", "start", "stop", "num", "log", "random")
 RANDOM_KEYS = ("low", "high", "num", "seed", "log")
 METRICS = ("max_abs_error", "final_abs_error", "overshoot", "settling_time", "peak_abs_u", "control_energy",
-           "total_variation_u", "initial_error", "samples", "wall_time", "steps_per_second",
+           "total_variation_u", "initial_error", "samples", "wall_time", "steps_per_second", "compile_time",
            "constraint.violations", "constraint.violation_time", "constraint.first_violation",
            "constraint.min_margin")
 """Metric names a sweep can collect (``RunResult.metrics``; nested ones dotted)."""
