@@ -190,6 +190,8 @@ class Fixed(NamedTuple):
     log_every: int
     cols: bundles.Columns
     """Where each quantity sits in a row (``el_harness.log.layout``)."""
+    extremes: bool
+    """Whether rows carry the extremes since the previous row (the batch writes logs)."""
 
 
 class Work(NamedTuple):
@@ -340,8 +342,9 @@ def pre_step(step, what, run, bound, fixed, state, work, ids, n_ids):
                     continue
                 eb.true_error(fixed.plant, truth, row(qpos, s), row(qvel, s), w, tr)
                 cur_s = row(work.cur, s)
-                eb.sample_row(cur_s, fixed.cols, law, t, row(qpos, s), row(qvel, s), dist_s, w, tr, row(z, s), m)
-                eb.extremes_update(cur_s, fixed.cols, row(work.ext, s))
+                if fixed.extremes or what.defer_log:  # a log tick, whose row log_rows copies from cur
+                    eb.sample_row(cur_s, fixed.cols, law, t, row(qpos, s), row(qvel, s), dist_s, w, tr, row(z, s), m)
+                    eb.extremes_update(cur_s, fixed.cols, row(work.ext, s))
                 cl.metrics_update(row(state.per, s), row(state.glob, s), t, K * h, tr.e, band, fixed.rho_T[s], u_s,
                                   row(state.u_prev, s), fixed.t_final[s])
                 for a in range(nu):
@@ -382,7 +385,7 @@ def log_rows(step, run, bound, fixed, state, work, log):
                 rec[j] = cur[j]
             at = Sample(t, row(qpos, s), row(qvel, s), row(qacc, s), row(actuator, s), row(work.dist, s))
             eb.residual(rec, cols, fixed.plant, truth, at, dyn)
-            eb.extremes_flush(rec, cols, row(work.ext, s))
+            eb.extremes_flush(rec, cols, row(work.ext, s), fixed.extremes)
             rows[s] += 1
         for j in range(nz):
             z[s, j] += K * h * work.zdot[s, j]
@@ -546,7 +549,8 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
                   np.array([sc.t_final for sc in scenarios]),
                   np.array([sc.rho_T for sc in scenarios]), true_out, _groups(fixed_ref),
                   _groups(lpars[:, lo:hi]), runner.actuation(nominal), runner.actuation(base),
-                  float(sc0.timestep), int(sc0.steps_per_control), int(log_every), runner.engine_columns(layout))
+                  float(sc0.timestep), int(sc0.steps_per_control), int(log_every), runner.engine_columns(layout),
+                  any(sc.log_enabled and f is not None for sc, f in zip(scenarios, log_files or [None] * nsim)))
     nz = sc0.law.state_size(ny)
     metrics = [cl.new_metrics(ny) for _ in scenarios]
     state = bundles.State(np.stack([sc.law.initial_state(ny).astype(float) for sc in scenarios]),

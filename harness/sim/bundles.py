@@ -107,6 +107,9 @@ class Loop(NamedTuple):
     """The law's steady-state band ρ_T (inf for a law without a band)."""
     u_guard: float
     """Divergence guard on |u|."""
+    extremes: bool
+    """Whether rows carry the extremes since the previous row: the run writes a log, whose
+    decimated channels they are for (folding every control tick in has a cost per tick)."""
 
 
 class State(NamedTuple):

@@ -130,23 +130,26 @@ def residual(rec, cols, plant, truth, at, dyn):
 @njit(cache=True, inline="always", error_model="numpy")
 def extremes_update(rec, cols, ext):
     """Folds a row's sampled columns into ``ext`` (2, n): minima and maxima since the last
-    logged row. A NaN sample makes that column's extremes NaN (the quantity was undefined)."""
+    logged row. A NaN sample is passed over (a select, which the compiler vectorizes; a run
+    stops at a non-finite state or input, so only a column that is always NaN, a bandless
+    law's ρ, has them)."""
     lo, hi = ext[0], ext[1]
+    base = cols.q
     for k in range(lo.shape[0]):
-        v = rec[cols.q + k]
-        if v < lo[k] or v != v:
-            lo[k] = v
-        if v > hi[k] or v != v:
-            hi[k] = v
+        v = rec[base + k]
+        lo[k] = v if v < lo[k] else lo[k]
+        hi[k] = v if v > hi[k] else hi[k]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def extremes_flush(rec, cols, ext):
-    """Writes ``ext`` into a logged row's extremes blocks and starts the next window."""
+def extremes_flush(rec, cols, ext, tracked):
+    """Writes ``ext`` into a logged row's extremes blocks (NaN for a column with no number in
+    the window, and everywhere when the extremes are not ``tracked``) and starts the next window."""
     lo, hi = ext[0], ext[1]
     for k in range(lo.shape[0]):
-        rec[cols.lo + k] = lo[k]
-        rec[cols.hi + k] = hi[k]
+        empty = lo[k] > hi[k] or not tracked
+        rec[cols.lo + k] = np.nan if empty else lo[k]
+        rec[cols.hi + k] = np.nan if empty else hi[k]
         lo[k] = np.inf
         hi[k] = -np.inf
 
@@ -231,14 +234,15 @@ def _steps(eng, ctl, truth, forces, loop, state, rows, ext, scratch, step0, n_st
             for a in range(u.shape[0]):
                 eng.ctrl[a] = u[a]
             logged = tick % loop.log_every == 0 and n_rows < rows.buf.shape[0]
-            rec = rows.buf[n_rows] if logged else scratch.cur
-            sample_row(rec, cols, ctl.law, t, eng.qpos, eng.qvel, dist, w, tr, z, margin)
-            extremes_update(rec, cols, ext)
+            if logged or loop.extremes:
+                rec = rows.buf[n_rows] if logged else scratch.cur
+                sample_row(rec, cols, ctl.law, t, eng.qpos, eng.qvel, dist, w, tr, z, margin)
+                extremes_update(rec, cols, ext)
             if logged:
                 capi.call2(eng.forward, eng.model, eng.data)
                 residual(rec, cols, ctl.plant, truth, Sample(t, eng.qpos, eng.qvel, eng.qacc, eng.actuator, dist),
                          dyn)
-                extremes_flush(rec, cols, ext)
+                extremes_flush(rec, cols, ext, loop.extremes)
                 n_rows += 1
             for j in range(nz):
                 z[j] += K * h * w.out.zdot[j]

@@ -349,7 +349,7 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     out = np.zeros(3, dtype=np.int64)
     # The final-error window is the last tenth of the scenario's duration, as on the ODE
     # backends (which end at the duration itself), not of the engine's whole-step horizon.
-    loop = bundles.Loop(h, K, log_every, sc.t_final, sc.rho_T, sc.u_guard)
+    loop = bundles.Loop(h, K, log_every, sc.t_final, sc.rho_T, sc.u_guard, sink is not None)
     fixed = (engine_of(model, data), controller_of(sc, nominal), truth_of(sc, nominal, true), forces_of(sc), loop,
              state)
     ext = eb.new_extremes(layout.n_extremes)
@@ -446,7 +446,7 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
         ts = np.array(pend_t)
         weights = np.diff(ts, prepend=prev_t[0])
         rows = _sample(sc, layout, kind, fixed, ts, np.array(pend_x), np.array(pend_log), weights,
-                       per, glob, u_prev, t_final, ext)
+                       per, glob, u_prev, t_final, ext, sink is not None)
         blocks.append(rows)
         if sink is not None and len(rows):
             sink.rows(rows)
@@ -510,10 +510,10 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
     return status, message, t, nfev[0], records, per, glob, X
 
 
-def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev, t_final, ext):
+def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev, t_final, ext, track):
     """Re-evaluates the controller on the solution: metrics at every point, rows where ``is_log``,
     each with the extremes of the points since the previous row (``ext``: those before ``ts``
-    not yet in a row; updated)."""
+    not yet in a row; updated) when ``track`` (a run with a log), else NaN."""
     cols = layout.columns()
     nv, ny, nu = layout.nv, layout.ny, layout.nu
     n = ts.size
@@ -543,6 +543,8 @@ def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev,
         e = y - yd
         if margin > 0:
             cl.metrics_update(per, glob, tk, weights[k], e, band, rho_T, u, u_prev, t_final)
+        if not (track or is_log[k]):
+            continue
         cl.forces_eval(sc.forces.bias, sc.forces.steps, sc.forces.tones, tk, dist)
         row = pts[k]
         row[c_yd], row[c_yd1], row[c_yd2], row[c_y], row[c_ydot] = yd, yd1, yd2, y, ydot
@@ -560,6 +562,8 @@ def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev,
     sampled = pts[:, 1:1 + layout.n_extremes]
     logged = np.flatnonzero(is_log)
     rows = pts[logged].copy()
+    if not track:
+        return rows
     if len(logged):
         starts = np.r_[0, logged[:-1] + 1]
         head = sampled[:logged[-1] + 1]
