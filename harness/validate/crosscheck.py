@@ -19,6 +19,7 @@ kernels.
 from __future__ import annotations
 
 import dataclasses
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -89,10 +90,10 @@ def engine_samples(plant: Plant, qpos: np.ndarray, qvel: np.ndarray, qacc: np.nd
     passive = np.empty((n, nv))
     inverse = np.empty((n, nv))
     before = engine.warning_counts(data)
-    _engine_loop(capi.MJ_FORWARD, capi.MJ_INVERSE, capi.MJ_FULLM, capi.address(model),
-                 capi.address(data), np.ascontiguousarray(qpos), np.ascontiguousarray(qvel),
-                 np.ascontiguousarray(qacc), data.qpos, data.qvel, data.qacc, data.qfrc_bias,
-                 data.qfrc_passive, data.qfrc_inverse, M, bias, passive, inverse)
+    _engine_loop(EngineCalls(capi.MJ_FORWARD, capi.MJ_INVERSE, capi.MJ_FULLM, capi.address(model), capi.address(data)),
+                 States(np.ascontiguousarray(qpos), np.ascontiguousarray(qvel), np.ascontiguousarray(qacc)),
+                 DataViews(data.qpos, data.qvel, data.qacc, data.qfrc_bias, data.qfrc_passive, data.qfrc_inverse),
+                 Quantities(M, bias, passive, inverse))
     engine.raise_on_warnings(data, before, "the dynamics cross-check")
     for name, arr in (("M", M), ("qfrc_bias", bias), ("qfrc_passive", passive), ("qfrc_inverse", inverse)):
         if not np.all(np.isfinite(arr)):
@@ -100,24 +101,61 @@ def engine_samples(plant: Plant, qpos: np.ndarray, qvel: np.ndarray, qacc: np.nd
     return EngineSamples(qpos, qvel, qacc, M, bias, passive, inverse)
 
 
+class EngineCalls(NamedTuple):
+    """MuJoCo's C functions and the model and data they run on, as raw addresses (``capi``)."""
+
+    forward: int
+    inverse: int
+    full_m: int
+    model: int
+    data: int
+
+
+class States(NamedTuple):
+    """The sampled states, (n, nv) each."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    qacc: np.ndarray
+
+
+class DataViews(NamedTuple):
+    """The MjData arrays the loop writes the state into and reads the results from, (nv,) each."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    qacc: np.ndarray
+    qfrc_bias: np.ndarray
+    qfrc_passive: np.ndarray
+    qfrc_inverse: np.ndarray
+
+
+class Quantities(NamedTuple):
+    """The engine quantities per state: M (n, nv, nv), the forces (n, nv)."""
+
+    M: np.ndarray
+    bias: np.ndarray
+    passive: np.ndarray
+    inverse: np.ndarray
+
+
 @njit(cache=True, error_model="numpy")
-def _engine_loop(forward, inverse_fn, fullM, mp, dp, qpos, qvel, qacc, d_qpos, d_qvel, d_qacc,
-                 d_bias, d_passive, d_inverse, M, bias, passive, inverse):
+def _engine_loop(calls, states, views, out):
     """The engine side of the cross-check, compiled: per state mj_forward, mj_fullM, mj_inverse."""
-    n, nv = qpos.shape
+    n, nv = states.qpos.shape
     for i in range(n):
         for j in range(nv):
-            d_qpos[j] = qpos[i, j]
-            d_qvel[j] = qvel[i, j]
-        capi.call2(forward, mp, dp)
-        capi.call3(fullM, mp, dp, M[i].ctypes.data)
+            views.qpos[j] = states.qpos[i, j]
+            views.qvel[j] = states.qvel[i, j]
+        capi.call2(calls.forward, calls.model, calls.data)
+        capi.call3(calls.full_m, calls.model, calls.data, out.M[i].ctypes.data)
         for j in range(nv):
-            bias[i, j] = d_bias[j]
-            passive[i, j] = d_passive[j]
-            d_qacc[j] = qacc[i, j]
-        capi.call2(inverse_fn, mp, dp)
+            out.bias[i, j] = views.qfrc_bias[j]
+            out.passive[i, j] = views.qfrc_passive[j]
+            views.qacc[j] = states.qacc[i, j]
+        capi.call2(calls.inverse, calls.model, calls.data)
         for j in range(nv):
-            inverse[i, j] = d_inverse[j]
+            out.inverse[i, j] = views.qfrc_inverse[j]
 
 
 def analytic_terms(plant: Plant, params, s: EngineSamples, only: str | None = None) -> dict[str, np.ndarray]:
