@@ -26,6 +26,7 @@ import math
 
 import mujoco
 import numpy as np
+from numba import njit
 
 EPS = float(np.finfo(float).eps)
 CONTROL_MULTIPLE = 2.0
@@ -97,14 +98,36 @@ def scaled_errors(actual: np.ndarray, expected: np.ndarray, scale: float) -> tup
     on either side gives (inf, inf); a zero scale gives a relative error of 0 when the error
     is 0 too, and inf otherwise.
     """
-    a = np.asarray(actual, dtype=np.float64)
-    e = np.asarray(expected, dtype=np.float64)
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(e))):
+    err = max_abs_difference(actual, expected)
+    if not math.isfinite(err):
         return math.inf, math.inf
-    err = float(np.abs(a - e).max(initial=0.0))
     if scale > 0:
         return err, err / scale
     return err, (0.0 if err == 0 else math.inf)
+
+
+def max_abs_difference(actual: np.ndarray, expected: np.ndarray) -> float:
+    """max |actual − expected| over every entry (0 for none); inf when either side holds a
+    non-finite value."""
+    a = np.asarray(actual, dtype=np.float64)
+    e = np.asarray(expected, dtype=np.float64)
+    if a.shape != e.shape:
+        a, e = np.broadcast_arrays(a, e)
+    return _max_abs_difference(np.ascontiguousarray(a).reshape(-1), np.ascontiguousarray(e).reshape(-1))
+
+
+@njit(cache=True, error_model="numpy")
+def _max_abs_difference(a, e):
+    """max |a − e| in one pass (the cross-check's batches are large); inf at a non-finite entry."""
+    m = 0.0
+    for i in range(a.shape[0]):
+        x, y = a[i], e[i]
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return math.inf
+        d = abs(x - y)
+        if d > m:
+            m = d
+    return m
 
 
 def units(model: mujoco.MjModel) -> dict[str, str]:
