@@ -181,6 +181,12 @@ def _batch_dynamics(par, Q, V, M, c, g, p):
 
 
 @njit(cache=True, error_model="numpy")
+def _batch_mass(par, Q, M):
+    for i in range(Q.shape[0]):
+        _mass(par, Q[i], M[i])
+
+
+@njit(cache=True, error_model="numpy")
 def _batch_coriolis(kernel_id, par, Q, V, C):
     for i in range(Q.shape[0]):
         if kernel_id == 0:
@@ -204,9 +210,13 @@ def terms(q, qvel, params: Params = PARAMS):
 
 
 def M(q, params: Params = PARAMS) -> np.ndarray:
-    """Inertia matrix M(q) [kg m²], shape (..., 2, 2)."""
+    """Inertia matrix M(q) [kg m²], shape (..., 2, 2): the same ``_mass`` as ``terms``, without
+    the forces (the skew check evaluates M alone at six shifted states per sample)."""
     q = np.asarray(q, dtype=np.float64)
-    return terms(q, np.zeros_like(q), params)[0]
+    Q = np.ascontiguousarray(q.reshape(-1, NV))
+    out = np.empty((Q.shape[0], 2, 2))
+    _batch_mass(params.as_array(), Q, out)
+    return out.reshape(q.shape[:-1] + (2, 2))
 
 
 def C(q, qvel, params: Params = PARAMS, *, form: str = "christoffel") -> np.ndarray:
