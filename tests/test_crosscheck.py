@@ -105,3 +105,39 @@ def test_controls_are_sized_from_the_detection_threshold(checked):
         assert r.threshold == pytest.approx(r.tolerance * r.scale)
         assert "× the detection threshold" in r.control.description, r.control.description
         assert 0.9 * CONTROL_MULTIPLE <= r.control.max_rel_error / r.tolerance <= 1.1 * CONTROL_MULTIPLE, r
+
+
+
+@pytest.mark.parametrize("name", ["two_link_arm", "mass_on_car"])
+def test_controls_are_sized_on_every_state_when_the_probe_sees_a_subset(name):
+    """Above 2 × PROBE_STATES states the secant's first probe runs on a subset; every control is
+    still within the secant's 5 % of its target on all the states."""
+    from el_harness.validate.checks import CONTROL_MULTIPLE
+
+    plant = load_plant(name)
+    n = 4 * crosscheck.PROBE_STATES
+    s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, n, 3))
+    probed = crosscheck.probe(s, crosscheck.analytic_terms(plant, plant.params, s))
+    assert probed.idx is not None and len(probed.idx) < n / 2
+    for r in crosscheck.compare(plant, s):
+        assert r.passed, r
+        assert 0.95 * CONTROL_MULTIPLE <= r.control.max_rel_error / r.tolerance <= 1.05 * CONTROL_MULTIPLE, r
+
+
+def test_a_probe_that_misses_the_largest_change_still_sizes_the_control_on_every_state():
+    """A probe on states that fall well short of the batch's largest change (every 40th state,
+    without the state where the quantity peaks) gives the secant a step that overshoots; the
+    secant's next step, on every state, brings the change within 5 % of the target."""
+    plant = load_plant("two_link_arm")
+    s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, 20_000, 3))
+    base = crosscheck.analytic_terms(plant, plant.params, s)["inverse_dynamics"]
+    idx = np.arange(0, s.qpos.shape[0], 40)
+    probed = crosscheck.Probe(idx, crosscheck.EngineSamples(s.qpos[idx], s.qvel[idx], s.qacc[idx],
+                                                            None, None, None, None))
+    m2 = plant.params.m2
+    full = crosscheck.analytic_terms(plant, plant.params.replace(m2=m2 * (1 + 1e-6)), s)["inverse_dynamics"]
+    short = np.abs(full - base)[idx].max() / np.abs(full - base).max()
+    assert short < 0.95, short  # the premise: the subset alone would size the control > 5 % too large
+    target = 1e-10
+    _, _, change = crosscheck.sized_perturbation(plant, s, "m2", "inverse_dynamics", base, target, probed)
+    assert abs(change / target - 1) <= 0.05, change / target

@@ -180,38 +180,80 @@ COMPARISONS = (
 )
 
 
+# The probe that seeds each control's secant sees a subset of the states: every k-th one
+# (the states are independent draws, so a random sample of about PROBE_STATES) and, per
+# quantity, the state where it is largest (a parameter that scales a term moves it most where
+# it is largest; the sample alone misses the corner maxima of M q̈ + C q̇ + G over q, q̇, q̈).
+# The probe only gives the secant its first step: every step after it is evaluated, and
+# accepted within 5 % of the target, on all the states, so the subset decides how many
+# full-batch evaluations a control costs (one for a linear parameter when the subset holds the
+# batch's largest change, else two), never how large the control is.
+PROBE_STATES = 1000
+
+
+@dataclasses.dataclass
+class Probe:
+    """The probe states of one comparison, shared by its controls, and one analytic
+    evaluation there per probed parameter."""
+
+    idx: np.ndarray | None
+    """Indices of the probe states; None: every state (a batch under 2 PROBE_STATES)."""
+    states: EngineSamples
+    terms: dict = dataclasses.field(default_factory=dict)
+    """parameter name -> (params, analytic terms at the probe states)."""
+
+
+def probe(s: EngineSamples, nominal: dict[str, np.ndarray]) -> Probe:
+    """The probe states for the controls of ``nominal``'s quantities (module comment)."""
+    n = s.qpos.shape[0]
+    stride = n // PROBE_STATES
+    if stride < 2:
+        return Probe(None, s)
+    # per quantity, the state of its largest entry
+    tops = [int(np.argmax(np.abs(q.reshape(-1)))) // (q.size // n) for q in nominal.values()]
+    idx = np.union1d(np.arange(0, n, stride), tops)
+    # the analytic side reads the states alone
+    return Probe(idx, EngineSamples(s.qpos[idx], s.qvel[idx], s.qacc[idx], None, None, None, None))
+
+
 def sized_perturbation(plant: Plant, s: EngineSamples, pname: str, quantity: str, base: np.ndarray,
-                       target: float, probes: dict | None = None):
+                       target: float, probed: Probe | None = None):
     """``plant.params`` with ``pname`` moved so that the analytic ``quantity`` changes by
     ``target`` (max abs over the samples): (params, their analytic terms, the change).
 
     A probe (relative 1e-6, or 1 in the parameter's unit when it is 0: only the starting
-    point) gives the response; secant steps then rescale the change until it is within 5 % of
-    ``target`` (one step for the linear parameters the models name). ``probes`` caches the
-    probe's terms per parameter across quantities. The change is 0 when the parameter does not
-    move the quantity at these samples.
+    point) at the probe states (``probed``, or this quantity's own from ``probe``; every state
+    when those show no change) gives the response; secant steps on every state then rescale
+    the change until it is within 5 % of ``target`` (one step for the linear parameters the
+    models name when the probe states hold the batch's largest change). The change is 0 when
+    the parameter does not move the quantity at these samples.
     """
     value = float(getattr(plant.params, pname))
     step = value * 1e-6 if value != 0 else 1.0
-    key = (pname, quantity if quantity != "inverse_dynamics" else None)
-    if probes is not None and key in probes:
-        new, terms = probes[key]
-    else:
+    probed = probe(s, {quantity: base}) if probed is None else probed
+    if pname not in probed.terms:
+        new = dataclasses.replace(plant.params, **{pname: value + step})
+        probed.terms[pname] = (new, analytic_terms(plant, new, probed.states))
+    new, terms = probed.terms[pname]
+    on_all = probed.idx is None
+    change = checks.max_abs_difference(terms[quantity], base if on_all else base[probed.idx])
+    if not on_all and not (change > 0 and np.isfinite(change)):
+        terms = analytic_terms(plant, new, s, only=quantity)  # no change at the probe states
+        on_all = True
+        change = checks.max_abs_difference(terms[quantity], base)
+    if not (change > 0 and np.isfinite(change)):
+        return new, terms, 0.0  # not moved at any state (or a non-finite response)
+    if on_all and abs(change / target - 1.0) <= 0.05:
+        return new, terms, change
+    for _ in range(4):
+        step = (getattr(new, pname) - value) * target / change
         new = dataclasses.replace(plant.params, **{pname: value + step})
         terms = analytic_terms(plant, new, s, only=quantity)
-        if probes is not None:
-            probes[key] = (new, terms)
-    for _ in range(4):
-        change = float(np.abs(terms[quantity] - base).max())
+        change = checks.max_abs_difference(terms[quantity], base)
         if not (change > 0 and np.isfinite(change)):
             return new, terms, 0.0
         if abs(change / target - 1.0) <= 0.05:
             break
-        step = (getattr(new, pname) - value) * target / change
-        new = dataclasses.replace(plant.params, **{pname: value + step})
-        terms = analytic_terms(plant, new, s, only=quantity)
-    else:
-        change = float(np.abs(terms[quantity] - base).max())
     return new, terms, change
 
 
@@ -228,11 +270,11 @@ def compare(plant: Plant, s: EngineSamples) -> list[CheckResult]:
     u = checks.units(plant.model)
     scales = {"M": (float(np.abs(s.M).max(initial=0.0)), "max|M|", u["M"]),
               "F": (force_scale(plant, s), "max generalized force", u["force"])}
-    probe = checks.probe_scales(plant).to_json()
-    probes = {}  # one probe evaluation per perturbed parameter
+    probe_json = checks.probe_scales(plant).to_json()
+    probed = probe(s, nominal)  # shared by the four controls
     for name, field, what in COMPARISONS:
         # The sample ranges' derivation travels with the first comparison (report and JSON).
-        extra = {"what": what, **({"probe_scales": probe} if name == "mass_matrix" else {})}
+        extra = {"what": what, **({"probe_scales": probe_json} if name == "mass_matrix" else {})}
         expected = getattr(s, field)
         scale, scale_name, unit = scales["M" if name == "mass_matrix" else "F"]
         abs_err, rel_err = scaled_errors(nominal[name], expected, scale)
@@ -241,7 +283,7 @@ def compare(plant: Plant, s: EngineSamples) -> list[CheckResult]:
                       f"({scale:.4g} {unit})")
         pname = plant.module.NEGATIVE_CONTROL_PARAM[name]
         target = checks.CONTROL_MULTIPLE * threshold
-        bad_params, bad_terms, change = sized_perturbation(plant, s, pname, name, nominal[name], target, probes)
+        bad_params, bad_terms, change = sized_perturbation(plant, s, pname, name, nominal[name], target, probed)
         if change > 0:
             bad = bad_terms[name]
             c_abs, c_rel = scaled_errors(bad, expected, scale)
