@@ -64,9 +64,20 @@ def sample_states(plant: Plant, n: int, seed: int, scales: checks.Scales | None 
     its sample range, q̇ and q̈ within their half-ranges, per dof."""
     sc = checks.probe_scales(plant) if scales is None else scales
     rng = np.random.default_rng(seed)
-    nv = plant.nv
-    return (rng.uniform(sc.q_low, sc.q_high, (n, nv)), rng.uniform(-sc.v_half, sc.v_half, (n, nv)),
-            rng.uniform(-sc.a_half, sc.a_half, (n, nv)))
+    return (_uniform(rng, sc.q_low, sc.q_high, n), _uniform(rng, -sc.v_half, sc.v_half, n),
+            _uniform(rng, -sc.a_half, sc.a_half, n))
+
+
+def _uniform(rng: np.random.Generator, low: np.ndarray, high: np.ndarray, n: int) -> np.ndarray:
+    """(n, nv) draws uniform in [low_j, high_j) per column: the numbers ``rng.uniform(low, high,
+    (n, nv))`` gives (low + (high − low) · u on the same stream of u, in the same order), one
+    column at a time instead of through uniform's per-element broadcasting of the bounds."""
+    out = rng.random((n, low.shape[0]))
+    for j in range(low.shape[0]):
+        col = out[:, j]
+        col *= high[j] - low[j]
+        col += low[j]
+    return out
 
 
 def engine_samples(plant: Plant, qpos: np.ndarray, qvel: np.ndarray, qacc: np.ndarray) -> EngineSamples:
