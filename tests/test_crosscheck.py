@@ -141,3 +141,18 @@ def test_a_probe_that_misses_the_largest_change_still_sizes_the_control_on_every
     target = 1e-10
     _, _, change = crosscheck.sized_perturbation(plant, s, "m2", "inverse_dynamics", base, target, probed)
     assert abs(change / target - 1) <= 0.05, change / target
+
+
+def test_sampled_states_are_the_numbers_generator_uniform_draws():
+    """sample_states draws per column for speed; the states are exactly rng.uniform's."""
+    from el_harness.validate import checks
+
+    for name in ("two_link_arm", "mass_on_car"):
+        plant = load_plant(name)
+        sc = checks.probe_scales(plant)
+        rng = np.random.default_rng(11)
+        n, nv = 257, plant.nv
+        expected = (rng.uniform(sc.q_low, sc.q_high, (n, nv)), rng.uniform(-sc.v_half, sc.v_half, (n, nv)),
+                    rng.uniform(-sc.a_half, sc.a_half, (n, nv)))
+        for got, want in zip(crosscheck.sample_states(plant, n, 11), expected):
+            assert got.tobytes() == want.tobytes()
