@@ -487,6 +487,8 @@ def _format_report(r) -> str:
                      f"{ctl.description}: rel {_fmt(ctl.max_rel_error)} ({verdict})")
         if getattr(c, "derivation", ""):
             lines.append(f"  {'':<17} {c.derivation}")
+        if c.extra.get("note"):
+            lines.append(f"  {'':<17} note: {c.extra['note']}")
     a = r.accuracy
     if a is not None:
         integs = list(a.errors)

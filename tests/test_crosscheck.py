@@ -156,3 +156,39 @@ def test_sampled_states_are_the_numbers_generator_uniform_draws():
                     rng.uniform(-sc.a_half, sc.a_half, (n, nv)))
         for got, want in zip(crosscheck.sample_states(plant, n, 11), expected):
             assert got.tobytes() == want.tobytes()
+
+
+def test_a_bias_zero_on_both_sides_passes_with_an_absolute_control_and_a_note(tmp_path):
+    """No parameter moves the bias of a slide with gravity across it, on either side: the
+    shared rule (checks.zero_quantity_control) makes it a passing check whose control, twice
+    the detection threshold added to the twin's bias, fails, with a note saying so."""
+    from zero_bias import plant as xslider
+
+    from el_harness.validate import checks
+
+    plant = xslider(tmp_path)
+    s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, 200, 0))
+    assert not np.any(s.bias)  # the premise: the engine has no bias force here
+    results = {r.name: r for r in crosscheck.compare(plant, s)}
+    bias = results["bias"]
+    assert bias.passed and bias.max_abs_error == 0.0
+    assert bias.control.failed
+    assert bias.control.max_rel_error == pytest.approx(checks.CONTROL_MULTIPLE * bias.tolerance)
+    assert checks.ZERO_NOTE in bias.extra["note"] and "absolute" in bias.extra["note"]
+    assert all(r.passed for r in results.values()), results
+    assert all("note" not in r.extra for n, r in results.items() if n != "bias")
+
+
+def test_a_twin_bias_against_a_zero_bias_engine_still_fails(tmp_path):
+    """The negative control of the rule: a twin with a bias force of 3 detection thresholds
+    where the engine has none fails the bias check (the rule does not apply: the twin's side
+    is not zero), and so does any larger one."""
+    from zero_bias import plant as xslider
+
+    clean = xslider(tmp_path)
+    s = crosscheck.engine_samples(clean, *crosscheck.sample_states(clean, 200, 0))
+    threshold = next(r for r in crosscheck.compare(clean, s) if r.name == "bias").threshold
+    for spurious in (3 * threshold, 1e-3, 1.0):
+        bias = next(r for r in crosscheck.compare(xslider(tmp_path, spurious), s) if r.name == "bias")
+        assert not bias.within_tolerance and not bias.passed, spurious
+        assert "note" not in bias.extra

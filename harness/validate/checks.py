@@ -91,6 +91,56 @@ class CheckResult:
         }
 
 
+# --- one rule for a quantity that is identically zero -------------------------------------
+# A compared quantity can be zero at every sampled state on both sides: the bias forces of a
+# slide with gravity across its axis (or off), the passive forces of a model without springs
+# or dampers. The comparison is then exact (zero against zero) and still catches a bug, a side
+# that puts a force where the other has none; but no parameter of the model moves the
+# quantity, so a control sized from a parameter's response cannot be built. Both paths (the
+# twin against the engine, and either against Pinocchio) apply ``zero_quantity_control``
+# where their own control cannot be built: the check is reported, and passes only when both
+# sides are zero to within the detection threshold at every state (errors below it pass any
+# check, so this admits nothing the comparison itself would reject); its negative control is
+# absolute, CONTROL_MULTIPLE × the detection threshold added to one side at every state, which
+# the check must reject; and a note says so. A passing check rather than a note: a user who
+# turns gravity off expects the bias comparison to be reported and to pass, and it did
+# compare, exactly; a note would read as "not compared" and drop the check that catches a
+# spurious force. Either way the exit status is 0.
+ZERO_NOTE = "identically 0 at every sampled state on both sides"
+
+
+def zero_quantity_control(name: str, perturbed: np.ndarray, other: np.ndarray, threshold,
+                          tolerance: float, measure, labels: tuple[str, str]):
+    """The rule above, for a check whose own control cannot be built: (the absolute control,
+    the note), or None when either side is not zero at the check's resolution (then the check
+    has no control and fails).
+
+    Args:
+      perturbed, other: the two sides (n, ...); the control adds to ``perturbed``.
+      threshold: the detection threshold, a number or one per state (n,).
+      measure: ``measure(bad) -> (max abs error, max relative error)`` of the check with
+        ``perturbed`` replaced by ``bad``.
+      labels: names of (perturbed, other) for the note ("the twin", "the engine", "Pinocchio").
+    """
+    n = perturbed.shape[0]
+    if n == 0:
+        return None
+    thr = np.broadcast_to(np.asarray(threshold, dtype=np.float64), (n,))
+    for side in (perturbed, other):
+        peak = np.abs(np.asarray(side, dtype=np.float64)).reshape(n, -1).max(axis=1, initial=0.0)
+        if not np.all(peak <= thr):  # a NaN is not zero either
+            return None
+    bad = np.array(perturbed, dtype=np.float64)
+    bad.reshape(n, -1)[:, 0] += CONTROL_MULTIPLE * thr
+    c_abs, c_rel = measure(bad)
+    desc = (f"{CONTROL_MULTIPLE:g} × the detection threshold added to {labels[0]}'s {name} "
+            f"(absolute: it is 0 on both sides, see the note)")
+    note = (f"{name} {ZERO_NOTE} ({labels[0]} and {labels[1]}, to within the detection threshold): "
+            f"compared exactly, passes only so; no parameter moves it, so its negative control is "
+            f"absolute ({CONTROL_MULTIPLE:g} × the detection threshold added to {labels[0]}'s {name})")
+    return Control(desc, c_abs, c_rel, failed=not c_rel <= tolerance), note
+
+
 def scaled_errors(actual: np.ndarray, expected: np.ndarray, scale: float) -> tuple[float, float]:
     """Max absolute error over a batch and that error relative to ``scale`` (no floor).
 

@@ -11,9 +11,11 @@ Errors are relative to the model's own magnitudes: M's to max |M| over the sampl
 forces' to the largest generalized force at the sampled states (|M q̈|, |qfrc_bias|,
 |qfrc_passive|, |qfrc_inverse|). Each comparison has a negative control: one analytic
 parameter moved just enough to change the compared quantity by ``CONTROL_MULTIPLE`` (2) ×
-the check's detection threshold (tolerance × scale), which must fail. The engine is called in one compiled loop (``el_harness.sim.capi``: MuJoCo's C functions from
-numba); the analytic side is evaluated over the whole batch at once by the models' compiled
-kernels.
+the check's detection threshold (tolerance × scale), which must fail; a quantity that is zero
+on both sides and that no parameter moves gets the absolute control of the rule both this
+and the Pinocchio comparison follow (``checks.zero_quantity_control``). The engine is called
+in one compiled loop (``el_harness.sim.capi``: MuJoCo's C functions from numba); the analytic
+side is evaluated over the whole batch at once by the models' compiled kernels.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from el_harness.validate import checks
 from el_harness.validate.checks import CheckResult, Control, scaled_errors
 from el_harness.errors import EngineError, InputError
 from el_harness.sim.plant import Plant
+from el_harness.models import contract as model_contract
 
 # All four comparisons are between two double-precision evaluations of the same closed-form
 # quantities (CRB/RNE against the analytic formulas, the 1e-9 kg m² tip inertia included), so
@@ -292,9 +295,11 @@ def compare(plant: Plant, s: EngineSamples) -> list[CheckResult]:
         threshold = TOLERANCE * scale
         derivation = (f"tolerance {threshold:.2g} {unit} = {TOLERANCE_EPS:g} × eps × {scale_name} "
                       f"({scale:.4g} {unit})")
-        pname = plant.module.NEGATIVE_CONTROL_PARAM[name]
+        pname = model_contract.option(plant.module, "NEGATIVE_CONTROL_PARAM").get(name)
         target = checks.CONTROL_MULTIPLE * threshold
-        bad_params, bad_terms, change = sized_perturbation(plant, s, pname, name, nominal[name], target, probed)
+        change = 0.0
+        if pname is not None:
+            bad_params, bad_terms, change = sized_perturbation(plant, s, pname, name, nominal[name], target, probed)
         if change > 0:
             bad = bad_terms[name]
             c_abs, c_rel = scaled_errors(bad, expected, scale)
@@ -302,12 +307,18 @@ def compare(plant: Plant, s: EngineSamples) -> list[CheckResult]:
             moved = f"relatively by {(new - old) / old:.3g}" if old != 0 else f"from 0 to {new:.3g}"
             desc = (f"{pname} moved {moved}: changes {name} by {change:.3g} {unit} "
                     f"= {change / threshold:.2f} × the detection threshold")
-            failed = not c_rel <= TOLERANCE
+            control = Control(desc, c_abs, c_rel, failed=not c_rel <= TOLERANCE)
         else:
-            c_abs = c_rel = 0.0
-            desc = f"{pname} does not change {name} at these samples: no control"
-            failed = False
-        control = Control(desc, c_abs, c_rel, failed=failed)
+            zero = checks.zero_quantity_control(name, nominal[name], expected, threshold, TOLERANCE,
+                                                lambda bad: scaled_errors(bad, expected, scale),
+                                                ("the twin", "the engine"))
+            if zero is not None:  # zero on both sides: the one rule of both paths
+                control, extra["note"] = zero
+            else:
+                desc = (f"{pname} does not change {name} at these samples: no control" if pname is not None
+                        else f"the twin names no parameter for the {name} control (NEGATIVE_CONTROL_PARAM): "
+                             "no control")
+                control = Control(desc, 0.0, 0.0, failed=False)
         results.append(CheckResult(name=name, max_abs_error=abs_err, max_rel_error=rel_err,
                                    tolerance=TOLERANCE, reason=TOLERANCE_REASON,
                                    within_tolerance=rel_err <= TOLERANCE, control=control,
