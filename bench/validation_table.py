@@ -26,13 +26,15 @@ import mujoco
 import numpy as np
 
 from el_harness.errors import HarnessError
-from el_harness.validate import refcheck, validate_mjcf
+from el_harness.validate import checks, refcheck, validate_mjcf
 
 
 def _short(note: str) -> str:
     for key, short in (("excluded: qfrc_fluid", None), ("inputs, not compared", None)):
         if note.startswith(key):
             return short
+    if checks.ZERO_NOTE in note:  # the rule for a quantity zero on both sides: its gist
+        return note.split(" (")[0] + ": compared exactly, absolute control"
     return note
 
 

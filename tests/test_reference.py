@@ -222,3 +222,65 @@ def test_three_way_with_a_twin():
     assert set(r.reference.pairs) == {refcheck.PAIR_ENGINE, refcheck.PAIR_TWIN}
     _assert_all_pass(r.reference)
     assert r.passed
+
+
+def _zero_rule_outcome(check):
+    """What the shared rule for a quantity zero on both sides decides, path-independently."""
+    from el_harness.validate import checks
+
+    note = check.extra.get("note", "")
+    return (check.passed, check.within_tolerance, check.max_abs_error, check.control.failed,
+            check.control.max_rel_error / check.tolerance, checks.ZERO_NOTE in note, "absolute" in note)
+
+
+def test_a_zero_bias_has_the_same_outcome_on_every_path(tmp_path):
+    """A slide with gravity across it: the bias is 0 on every side and no perturbation of the
+    model moves it. The twin against the engine, the engine against Pinocchio and the twin
+    against Pinocchio all report it the same way: a passing check, exact (zero against zero),
+    whose absolute control fails, with the rule's note (the Pinocchio report lists it too)."""
+    from zero_bias import plant as xslider
+
+    from el_harness.validate import crosscheck
+
+    plant = xslider(tmp_path)
+    qpos, qvel, qacc = crosscheck.sample_states(plant, 200, 0)
+    s = crosscheck.engine_samples(plant, qpos, qvel, qacc)
+    twin_engine = next(r for r in crosscheck.compare(plant, s) if r.name == "bias")
+    report = refcheck.validate_model(plant.model, 200, 0, source="xslider")
+    engine_pin = next(c for c in report.pairs[refcheck.PAIR_ENGINE] if c.name == "bias")
+    twin, twin_notes = refcheck.twin_checks(plant, reference.build(plant.model), qpos, qvel, qacc)
+    twin_pin = next(c for c in twin if c.name == "bias")
+    expected = (True, True, 0.0, True, pytest.approx(2.0), True, True)
+    assert _zero_rule_outcome(twin_engine) == expected
+    assert _zero_rule_outcome(engine_pin) == expected
+    assert _zero_rule_outcome(twin_pin) == expected
+    assert engine_pin.extra["note"] in report.notes
+    assert any(twin_pin.extra["note"] in n for n in twin_notes)
+    _assert_all_pass(report)
+
+
+def test_a_twin_bias_against_zero_bias_pinocchio_still_fails(tmp_path):
+    """The rule's negative control on the Pinocchio path: a twin with a bias force where
+    Pinocchio (and the engine) have none fails twin-pinocchio's bias check."""
+    from zero_bias import plant as xslider
+
+    from el_harness.validate import crosscheck
+
+    plant = xslider(tmp_path, spurious=1e-6)
+    qpos, qvel, qacc = crosscheck.sample_states(plant, 200, 0)
+    twin, _ = refcheck.twin_checks(plant, reference.build(plant.model), qpos, qvel, qacc)
+    bias = next(c for c in twin if c.name == "bias")
+    assert not bias.within_tolerance and not bias.passed
+    assert "note" not in bias.extra
+
+
+def test_cli_reports_a_zero_bias_as_a_passing_check_with_its_note(tmp_path):
+    from zero_bias import write
+
+    proc = run_cli("validate", "--mjcf", str(write(tmp_path)), "--samples", "50")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = proc.stdout.splitlines()
+    row = next(line for line in lines if line.strip().startswith("bias "))
+    assert " pass " in row and "(fails, as required)" in row
+    assert any(line.strip().startswith("note: bias identically 0") for line in lines)
+    assert "ALL CHECKS PASSED" in proc.stdout

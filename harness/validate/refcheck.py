@@ -18,7 +18,10 @@ Scope per quantity (issue #16):
 Every tolerance is relative to the model's own magnitudes at each state (max |M|, the larger
 of |G| and |C q̇|, …), never to an absolute floor; every comparison has a negative control: the
 reference with one body's inertia or one armature (or a stiffness/damping) perturbed so that the
-error it adds is twice the comparison's detection threshold, which the check must reject.
+error it adds is twice the comparison's detection threshold, which the check must reject. A bias
+that is zero on both sides and that no inertia reaches (a slide with gravity across it) follows
+the rule the twin cross-check follows too (``checks.zero_quantity_control``): a passing check
+with an absolute control and a note.
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ import numpy as np
 
 from el_harness.errors import ModelError
 from el_harness.sim import engine
-from el_harness.validate import reference
+from el_harness.validate import checks, reference
 from el_harness.validate.checks import CheckResult, Control
 
 # --- tolerances, each with its reason -------------------------------------------------------
@@ -254,9 +257,23 @@ def _amax(x: np.ndarray) -> np.ndarray:
 
 
 def _result(name, what, actual, expected, scale, tol, reason, control_expected, control_desc,
-            extra=None) -> CheckResult:
+            extra=None, *, zero_labels=None, notes=None) -> CheckResult:
+    """The check of ``actual`` against ``expected`` with its control (``control_expected``; None:
+    none could be built, and then, with ``zero_labels`` (actual's, expected's), the shared rule
+    for a quantity zero on both sides, ``checks.zero_quantity_control``, whose note goes to
+    ``notes``)."""
     a, r, _ = _per_state(actual, expected, scale)
-    if control_expected is None:
+    zero = None
+    if control_expected is None and zero_labels is not None:
+        zero = checks.zero_quantity_control(name, expected, actual, tol * scale, tol,
+                                            lambda bad: _per_state(actual, bad, scale)[:2],
+                                            (zero_labels[1], zero_labels[0]))
+    if zero is not None:
+        control, note = zero
+        extra = {**(extra or {}), "note": note}
+        if notes is not None:
+            notes.append(note)
+    elif control_expected is None:
         control = Control(control_desc, math.nan, math.nan, failed=False)
     else:
         ca, cr, _ = _per_state(actual, control_expected, scale)
@@ -350,17 +367,11 @@ def compare_mass_bias(ref, qpos, qvel, M, bias, nominal=None, label="engine") ->
         desc = f"reference inertia of body {_body_name(ref.mj, b)!r} scaled by 1 + {eps:.3g} (2x threshold)"
     else:
         ctl_b, desc = None, f"scaling body {_body_name(ref.mj, b)!r} changes no bias force: cannot be tested"
-    check = _result("bias", f"C(q,q̇)q̇ + G(q): {label} vs Pinocchio RNEA", bias, nom.bias, sb,
-                    TOLERANCE, REASON, ctl_b, desc)
+    # No inertia reaching a bias force (no gravity along any dof, no velocity coupling: a car
+    # on a level slide) leaves both sides zero: the shared rule, as in the twin cross-check.
     notes = []
-    if ctl_b is None and check.max_abs_error == 0 and not np.any(nom.bias):
-        # No inertia reaches a bias force (no gravity along any dof, no velocity coupling: a
-        # car on a level slide): both sides are exactly zero, and no perturbation could show.
-        notes.append(f"bias not a check: exactly 0 on both sides ({label} and Pinocchio) at every "
-                     "sampled state, and no body's inertia reaches a bias force in this model "
-                     "(no negative control can exist)")
-    else:
-        out.append(check)
+    out.append(_result("bias", f"C(q,q̇)q̇ + G(q): {label} vs Pinocchio RNEA", bias, nom.bias, sb,
+                       TOLERANCE, REASON, ctl_b, desc, zero_labels=(f"the {label}", "Pinocchio"), notes=notes))
     return out, nom, notes
 
 
