@@ -192,3 +192,26 @@ def test_a_twin_bias_against_a_zero_bias_engine_still_fails(tmp_path):
         bias = next(r for r in crosscheck.compare(xslider(tmp_path, spurious), s) if r.name == "bias")
         assert not bias.within_tolerance and not bias.passed, spurious
         assert "note" not in bias.extra
+
+
+def test_the_zero_rule_applies_only_to_zero_at_a_nonzero_threshold():
+    """checks.zero_quantity_control: no rule for a side above the threshold or holding a NaN;
+    at a zero threshold its control cannot fail, so the check fails (no size to test at)."""
+    from el_harness.validate import checks
+
+    zero = np.zeros((5, 2))
+
+    def measure(bad):
+        return checks.scaled_errors(bad, zero, 1.0)
+
+    tol = 1e-13
+    ctl, note = checks.zero_quantity_control("bias", zero, zero, tol, tol, measure, ("the twin", "the engine"))
+    assert ctl.failed and ctl.max_rel_error == pytest.approx(checks.CONTROL_MULTIPLE * tol)
+    assert checks.ZERO_NOTE in note
+    assert checks.zero_quantity_control("bias", zero, zero + 0.5 * tol, tol, tol, measure, ("a", "b")) is not None
+    assert checks.zero_quantity_control("bias", zero, zero + 2 * tol, tol, tol, measure, ("a", "b")) is None
+    nan = zero.copy()
+    nan[3, 1] = np.nan
+    assert checks.zero_quantity_control("bias", nan, zero, tol, tol, measure, ("a", "b")) is None
+    ctl, _ = checks.zero_quantity_control("bias", zero, zero, 0.0, tol, measure, ("a", "b"))
+    assert not ctl.failed
