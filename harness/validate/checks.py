@@ -93,8 +93,8 @@ class CheckResult:
 
 # --- one rule for a quantity that is identically zero -------------------------------------
 # A compared quantity can be zero at every sampled state on both sides: the bias forces of a
-# slide with gravity across its axis (or off), the passive forces of a model without springs
-# or dampers. The comparison is then exact (zero against zero) and still catches a bug, a side
+# slide with gravity across its axis (or off), which no body's inertia and no twin parameter
+# reaches. The comparison is then exact (zero against zero) and still catches a bug, a side
 # that puts a force where the other has none; but no parameter of the model moves the
 # quantity, so a control sized from a parameter's response cannot be built. Both paths (the
 # twin against the engine, and either against Pinocchio) apply ``zero_quantity_control``
@@ -102,10 +102,12 @@ class CheckResult:
 # sides are zero to within the detection threshold at every state (errors below it pass any
 # check, so this admits nothing the comparison itself would reject); its negative control is
 # absolute, CONTROL_MULTIPLE × the detection threshold added to one side at every state, which
-# the check must reject; and a note says so. A passing check rather than a note: a user who
-# turns gravity off expects the bias comparison to be reported and to pass, and it did
-# compare, exactly; a note would read as "not compared" and drop the check that catches a
-# spurious force. Either way the exit status is 0.
+# the check must reject; and a note says so. A passing check (exit 0) rather than a note: a
+# user who turns gravity off expects the bias comparison to be reported and to pass, and it
+# did compare, exactly; a note would read as "not compared" and drop the check that catches a
+# spurious force. The rule needs a nonzero threshold: a check scaled by the quantity's own
+# magnitude (the Pinocchio path's springs and dampers, in a model without any) has none, and
+# its control would not fail.
 ZERO_NOTE = "identically 0 at every sampled state on both sides"
 
 
