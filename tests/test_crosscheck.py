@@ -105,3 +105,113 @@ def test_controls_are_sized_from_the_detection_threshold(checked):
         assert r.threshold == pytest.approx(r.tolerance * r.scale)
         assert "× the detection threshold" in r.control.description, r.control.description
         assert 0.9 * CONTROL_MULTIPLE <= r.control.max_rel_error / r.tolerance <= 1.1 * CONTROL_MULTIPLE, r
+
+
+
+@pytest.mark.parametrize("name", ["two_link_arm", "mass_on_car"])
+def test_controls_are_sized_on_every_state_when_the_probe_sees_a_subset(name):
+    """Above 2 × PROBE_STATES states the secant's first probe runs on a subset; every control is
+    still within the secant's 5 % of its target on all the states."""
+    from el_harness.validate.checks import CONTROL_MULTIPLE
+
+    plant = load_plant(name)
+    n = 4 * crosscheck.PROBE_STATES
+    s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, n, 3))
+    probed = crosscheck.probe(s, crosscheck.analytic_terms(plant, plant.params, s))
+    assert probed.idx is not None and len(probed.idx) < n / 2
+    for r in crosscheck.compare(plant, s):
+        assert r.passed, r
+        assert 0.95 * CONTROL_MULTIPLE <= r.control.max_rel_error / r.tolerance <= 1.05 * CONTROL_MULTIPLE, r
+
+
+def test_a_probe_that_misses_the_largest_change_still_sizes_the_control_on_every_state():
+    """A probe on states that fall well short of the batch's largest change (every 40th state,
+    without the state where the quantity peaks) gives the secant a step that overshoots; the
+    secant's next step, on every state, brings the change within 5 % of the target."""
+    plant = load_plant("two_link_arm")
+    s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, 20_000, 3))
+    base = crosscheck.analytic_terms(plant, plant.params, s)["inverse_dynamics"]
+    idx = np.arange(0, s.qpos.shape[0], 40)
+    probed = crosscheck.Probe(idx, crosscheck.EngineSamples(s.qpos[idx], s.qvel[idx], s.qacc[idx],
+                                                            None, None, None, None))
+    m2 = plant.params.m2
+    full = crosscheck.analytic_terms(plant, plant.params.replace(m2=m2 * (1 + 1e-6)), s)["inverse_dynamics"]
+    short = np.abs(full - base)[idx].max() / np.abs(full - base).max()
+    assert short < 0.95, short  # the premise: the subset alone would size the control > 5 % too large
+    target = 1e-10
+    _, _, change = crosscheck.sized_perturbation(plant, s, "m2", "inverse_dynamics", base, target, probed)
+    assert abs(change / target - 1) <= 0.05, change / target
+
+
+def test_sampled_states_are_the_numbers_generator_uniform_draws():
+    """sample_states draws per column for speed; the states are exactly rng.uniform's."""
+    from el_harness.validate import checks
+
+    for name in ("two_link_arm", "mass_on_car"):
+        plant = load_plant(name)
+        sc = checks.probe_scales(plant)
+        rng = np.random.default_rng(11)
+        n, nv = 257, plant.nv
+        expected = (rng.uniform(sc.q_low, sc.q_high, (n, nv)), rng.uniform(-sc.v_half, sc.v_half, (n, nv)),
+                    rng.uniform(-sc.a_half, sc.a_half, (n, nv)))
+        for got, want in zip(crosscheck.sample_states(plant, n, 11), expected):
+            assert got.tobytes() == want.tobytes()
+
+
+def test_a_bias_zero_on_both_sides_passes_with_an_absolute_control_and_a_note(tmp_path):
+    """No parameter moves the bias of a slide with gravity across it, on either side: the
+    shared rule (checks.zero_quantity_control) makes it a passing check whose control, twice
+    the detection threshold added to the twin's bias, fails, with a note saying so."""
+    from zero_bias import plant as xslider
+
+    from el_harness.validate import checks
+
+    plant = xslider(tmp_path)
+    s = crosscheck.engine_samples(plant, *crosscheck.sample_states(plant, 200, 0))
+    assert not np.any(s.bias)  # the premise: the engine has no bias force here
+    results = {r.name: r for r in crosscheck.compare(plant, s)}
+    bias = results["bias"]
+    assert bias.passed and bias.max_abs_error == 0.0
+    assert bias.control.failed
+    assert bias.control.max_rel_error == pytest.approx(checks.CONTROL_MULTIPLE * bias.tolerance)
+    assert checks.ZERO_NOTE in bias.extra["note"] and "absolute" in bias.extra["note"]
+    assert all(r.passed for r in results.values()), results
+    assert all("note" not in r.extra for n, r in results.items() if n != "bias")
+
+
+def test_a_twin_bias_against_a_zero_bias_engine_still_fails(tmp_path):
+    """The negative control of the rule: a twin with a bias force of 3 detection thresholds
+    where the engine has none fails the bias check (the rule does not apply: the twin's side
+    is not zero), and so does any larger one."""
+    from zero_bias import plant as xslider
+
+    clean = xslider(tmp_path)
+    s = crosscheck.engine_samples(clean, *crosscheck.sample_states(clean, 200, 0))
+    threshold = next(r for r in crosscheck.compare(clean, s) if r.name == "bias").threshold
+    for spurious in (3 * threshold, 1e-3, 1.0):
+        bias = next(r for r in crosscheck.compare(xslider(tmp_path, spurious), s) if r.name == "bias")
+        assert not bias.within_tolerance and not bias.passed, spurious
+        assert "note" not in bias.extra
+
+
+def test_the_zero_rule_applies_only_to_zero_at_a_nonzero_threshold():
+    """checks.zero_quantity_control: no rule for a side above the threshold or holding a NaN;
+    at a zero threshold its control cannot fail, so the check fails (no size to test at)."""
+    from el_harness.validate import checks
+
+    zero = np.zeros((5, 2))
+
+    def measure(bad):
+        return checks.scaled_errors(bad, zero, 1.0)
+
+    tol = 1e-13
+    ctl, note = checks.zero_quantity_control("bias", zero, zero, tol, tol, measure, ("the twin", "the engine"))
+    assert ctl.failed and ctl.max_rel_error == pytest.approx(checks.CONTROL_MULTIPLE * tol)
+    assert checks.ZERO_NOTE in note
+    assert checks.zero_quantity_control("bias", zero, zero + 0.5 * tol, tol, tol, measure, ("a", "b")) is not None
+    assert checks.zero_quantity_control("bias", zero, zero + 2 * tol, tol, tol, measure, ("a", "b")) is None
+    nan = zero.copy()
+    nan[3, 1] = np.nan
+    assert checks.zero_quantity_control("bias", nan, zero, tol, tol, measure, ("a", "b")) is None
+    ctl, _ = checks.zero_quantity_control("bias", zero, zero, 0.0, tol, measure, ("a", "b"))
+    assert not ctl.failed

@@ -26,6 +26,7 @@ import math
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from el_harness.numfmt import num, nums
 
@@ -92,6 +93,58 @@ class CheckResult:
         }
 
 
+# --- one rule for a quantity that is identically zero -------------------------------------
+# A compared quantity can be zero at every sampled state on both sides: the bias forces of a
+# slide with gravity across its axis (or off), which no body's inertia and no twin parameter
+# reaches. The comparison is then exact (zero against zero) and still catches a bug, a side
+# that puts a force where the other has none; but no parameter of the model moves the
+# quantity, so a control sized from a parameter's response cannot be built. Both paths (the
+# twin against the engine, and either against Pinocchio) apply ``zero_quantity_control``
+# where their own control cannot be built: the check is reported, and passes only when both
+# sides are zero to within the detection threshold at every state (errors below it pass any
+# check, so this admits nothing the comparison itself would reject); its negative control is
+# absolute, CONTROL_MULTIPLE × the detection threshold added to one side at every state, which
+# the check must reject; and a note says so. A passing check (exit 0) rather than a note: a
+# user who turns gravity off expects the bias comparison to be reported and to pass, and it
+# did compare, exactly; a note would read as "not compared" and drop the check that catches a
+# spurious force. The rule needs a nonzero threshold: a check scaled by the quantity's own
+# magnitude (the Pinocchio path's springs and dampers, in a model without any) has none, and
+# its control would not fail.
+ZERO_NOTE = "identically 0 at every sampled state on both sides"
+
+
+def zero_quantity_control(name: str, perturbed: np.ndarray, other: np.ndarray, threshold,
+                          tolerance: float, measure, labels: tuple[str, str]):
+    """The rule above, for a check whose own control cannot be built: (the absolute control,
+    the note), or None when either side is not zero at the check's resolution (then the check
+    has no control and fails).
+
+    Args:
+      perturbed, other: the two sides (n, ...); the control adds to ``perturbed``.
+      threshold: the detection threshold, a number or one per state (n,).
+      measure: ``measure(bad) -> (max abs error, max relative error)`` of the check with
+        ``perturbed`` replaced by ``bad``.
+      labels: names of (perturbed, other) for the note ("the twin", "the engine", "Pinocchio").
+    """
+    n = perturbed.shape[0]
+    if n == 0:
+        return None
+    thr = np.broadcast_to(np.asarray(threshold, dtype=np.float64), (n,))
+    for side in (perturbed, other):
+        peak = np.abs(np.asarray(side, dtype=np.float64)).reshape(n, -1).max(axis=1, initial=0.0)
+        if not np.all(peak <= thr):  # a NaN is not zero either
+            return None
+    bad = np.array(perturbed, dtype=np.float64)
+    bad.reshape(n, -1)[:, 0] += CONTROL_MULTIPLE * thr
+    c_abs, c_rel = measure(bad)
+    desc = (f"{CONTROL_MULTIPLE:g} × the detection threshold added to {labels[0]}'s {name} "
+            f"(absolute: it is 0 on both sides, see the note)")
+    note = (f"{name} {ZERO_NOTE} ({labels[0]} and {labels[1]}, to within the detection threshold): "
+            f"compared exactly, passes only so; no parameter moves it, so its negative control is "
+            f"absolute ({CONTROL_MULTIPLE:g} × the detection threshold added to {labels[0]}'s {name})")
+    return Control(desc, c_abs, c_rel, failed=not c_rel <= tolerance), note
+
+
 def scaled_errors(actual: np.ndarray, expected: np.ndarray, scale: float) -> tuple[float, float]:
     """Max absolute error over a batch and that error relative to ``scale`` (no floor).
 
@@ -99,14 +152,36 @@ def scaled_errors(actual: np.ndarray, expected: np.ndarray, scale: float) -> tup
     on either side gives (inf, inf); a zero scale gives a relative error of 0 when the error
     is 0 too, and inf otherwise.
     """
-    a = np.asarray(actual, dtype=np.float64)
-    e = np.asarray(expected, dtype=np.float64)
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(e))):
+    err = max_abs_difference(actual, expected)
+    if not math.isfinite(err):
         return math.inf, math.inf
-    err = float(np.abs(a - e).max(initial=0.0))
     if scale > 0:
         return err, err / scale
     return err, (0.0 if err == 0 else math.inf)
+
+
+def max_abs_difference(actual: np.ndarray, expected: np.ndarray) -> float:
+    """max |actual − expected| over every entry (0 for none); inf when either side holds a
+    non-finite value."""
+    a = np.asarray(actual, dtype=np.float64)
+    e = np.asarray(expected, dtype=np.float64)
+    if a.shape != e.shape:
+        a, e = np.broadcast_arrays(a, e)
+    return _max_abs_difference(np.ascontiguousarray(a).reshape(-1), np.ascontiguousarray(e).reshape(-1))
+
+
+@njit(cache=True, error_model="numpy")
+def _max_abs_difference(a, e):
+    """max |a − e| in one pass (the cross-check's batches are large); inf at a non-finite entry."""
+    m = 0.0
+    for i in range(a.shape[0]):
+        x, y = a[i], e[i]
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return math.inf
+        d = abs(x - y)
+        if d > m:
+            m = d
+    return m
 
 
 def units(model: mujoco.MjModel) -> dict[str, str]:
