@@ -409,7 +409,9 @@ def cmd_validate(args) -> int:
 
     if args.mjcf and args.model is None:
         # No twin: MuJoCo against Pinocchio alone (exit 2 naming the extra when it is missing).
-        report = validate_mjcf(args.mjcf, args.samples, args.seed)
+        with Progress("validate") as bar:
+            bar(0.0, f"{args.mjcf}: engine and Pinocchio at {args.samples} states")
+            report = validate_mjcf(args.mjcf, args.samples, args.seed)
         if args.json:
             out = {"passed": report.passed, "samples": args.samples, "seed": args.seed,
                    "versions": {**_versions(), "pinocchio": refcheck._pin_version()},
@@ -428,9 +430,11 @@ def cmd_validate(args) -> int:
         raise InputError("--mjcf with --model all: name one twin (two_link_arm or mass_on_car), "
                          "or leave --model out to validate against Pinocchio alone")
     reports = []
-    for name in names:
-        plant = load_plant(name, mjcf_path=args.mjcf)
-        reports.append(validate_plant(plant, args.samples, args.seed, with_accuracy=not args.no_accuracy))
+    with Progress("validate") as bar:
+        for k, name in enumerate(names):
+            plant = load_plant(name, mjcf_path=args.mjcf)
+            reports.append(validate_plant(plant, args.samples, args.seed, with_accuracy=not args.no_accuracy,
+                                          progress=lambda f, stage: bar((k + f) / len(names), stage)))
     passed = all(r.passed for r in reports)
     if args.json:
         out = {"passed": passed, "samples": args.samples, "seed": args.seed,

@@ -28,7 +28,7 @@ import math
 import signal
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import mujoco
 import numpy as np
@@ -446,7 +446,7 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
         ts = np.array(pend_t)
         weights = np.diff(ts, prepend=prev_t[0])
         rows = _sample(sc, layout, kind, fixed, ts, np.array(pend_x), np.array(pend_log), weights,
-                       per, glob, u_prev, t_final, ext, sink is not None)
+                       _Accumulated(per, glob, u_prev, t_final, ext, sink is not None))
         blocks.append(rows)
         if sink is not None and len(rows):
             sink.rows(rows)
@@ -510,10 +510,23 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
     return status, message, t, nfev[0], records, per, glob, X
 
 
-def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev, t_final, ext, track):
+class _Accumulated(NamedTuple):
+    """What ``_sample`` accumulates over a run's points: the metrics, the input of the previous
+    point, and the extremes of the points not yet in a row (tracked only for a run with a log)."""
+
+    per: np.ndarray
+    glob: np.ndarray
+    u_prev: np.ndarray
+    t_final: float
+    ext: np.ndarray
+    track: bool
+
+
+def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, acc: _Accumulated):
     """Re-evaluates the controller on the solution: metrics at every point, rows where ``is_log``,
-    each with the extremes of the points since the previous row (``ext``: those before ``ts``
-    not yet in a row; updated) when ``track`` (a run with a log), else NaN."""
+    each with the extremes of the points since the previous row (``acc.ext``: those before
+    ``ts`` not yet in a row; updated) when ``acc.track``, else NaN."""
+    per, glob, u_prev, t_final, ext, track = acc
     cols = layout.columns()
     nv, ny, nu = layout.nv, layout.ny, layout.nu
     n = ts.size

@@ -38,19 +38,28 @@ class ModelReport:
 
 
 def validate_plant(plant: Plant, samples: int, seed: int, *, with_accuracy: bool = True,
-                   with_reference: bool = True) -> ModelReport:
+                   with_reference: bool = True, progress=None) -> ModelReport:
     """Runs the engine comparisons, the identities and (optionally) the accuracy study; with
     Pinocchio installed (and ``with_reference``), also engine–Pinocchio and twin–Pinocchio:
-    three-way, each pair reported."""
+    three-way, each pair reported. ``progress(fraction, stage)``, if given, as stages start
+    (fractions by the stages' rough share of a validation with the accuracy study)."""
+    say = progress or (lambda fraction, stage: None)
+    share = {"engine": 0.0, "compare": 0.15, "identities": 0.25, "reference": 0.45, "accuracy": 0.55}
+    if not with_accuracy:
+        share = {k: v / 0.55 for k, v in share.items()}
     capi.require_jit("harness validate")
     with capi.engine_timers_off():
+        say(share["engine"], f"{plant.name}: engine at {samples} states")
         qpos, qvel, qacc = crosscheck.sample_states(plant, samples, seed)
         s = crosscheck.engine_samples(plant, qpos, qvel, qacc)
+        say(share["compare"], f"{plant.name}: twin against engine")
         checks = crosscheck.compare(plant, s)
+        say(share["identities"], f"{plant.name}: identities (SPD, skew, power balance)")
         checks += [identities.check_spd(plant, s), identities.check_skew(plant, s),
                    identities.check_power(plant, seed)]
         ref_report, note = None, None
         if with_reference:
+            say(share["reference"], f"{plant.name}: Pinocchio")
             if reference.available():
                 ref_report = refcheck.validate_model(plant.model, samples, seed, source=plant.source)
                 ref = reference.build(plant.model)
@@ -60,7 +69,10 @@ def validate_plant(plant: Plant, samples: int, seed: int, *, with_accuracy: bool
             else:
                 note = (f"engine-pinocchio and twin-pinocchio not run: Pinocchio is not installed "
                         f"({reference.INSTALL_HINT})")
+        if with_accuracy:
+            say(share["accuracy"], f"{plant.name}: integrator accuracy study")
         acc = accuracy.study(plant, seed) if with_accuracy else None
+    say(1.0, f"{plant.name}: done")
     return ModelReport(plant, checks, acc, ref_report, note)
 
 
