@@ -43,6 +43,12 @@ Optional (default):
   exception in either is :class:`LawError` (one line naming the law, the exception and where
   it was raised), which ends the run. The cost per call, and what each backend makes of it:
   docs/extending.md, "Prototyping a law in pure Python".
+- ``START_INSIDE_BAND`` (False): True when the law needs the run to start inside its band,
+  |e(0)| < ρ(0) (its ``band`` signal at t = 0), as NFCTSM's transformed error does; a run
+  that does not is refused before its first step (``InvalidParameter``). Without it only the
+  kernel's own margin at t = 0 is checked.
+- ``BOUNDARY_EVENT`` ("funnel_boundary"): the name of the event a run that reaches the
+  law's boundary (margin <= 0, status ``boundary``) logs.
 
 The kernel's arguments, each a named tuple of float arrays (``ny`` outputs, ``nv`` degrees of
 freedom, ``nu`` inputs):
@@ -128,7 +134,7 @@ class Law(Protocol):
 
 REQUIRED = ("NAME", "Params", "state_size", "initial_state", "state_names", "signals", "time_params",
             "time_terms", "kernel")
-OPTIONAL = {"USES_DYNAMICS": False, "PYTHON": False}
+OPTIONAL = {"USES_DYNAMICS": False, "PYTHON": False, "START_INSIDE_BAND": False, "BOUNDARY_EVENT": "funnel_boundary"}
 COMPILED = ("time_terms", "kernel")
 """The functions the compiled loops call: numba-compiled, unless the law declares ``PYTHON``."""
 
@@ -157,6 +163,11 @@ def missing(law) -> list[str]:
     if not isinstance(python, bool):
         gone.append(f"PYTHON (must be True or False, got {python!r})")
         python = False
+    if not isinstance(option(law, "START_INSIDE_BAND"), bool):
+        gone.append(f"START_INSIDE_BAND (must be True or False, got {law.START_INSIDE_BAND!r})")
+    event = option(law, "BOUNDARY_EVENT")
+    if not (isinstance(event, str) and event):
+        gone.append(f"BOUNDARY_EVENT (must be a non-empty string, got {event!r})")
     for n in COMPILED:
         if not hasattr(law, n):
             continue

@@ -37,6 +37,8 @@ from el_harness.controllers.performance import rho
 
 NAME = "nfctsm"
 VARIANTS = ("corrected", "as_printed")
+START_INSIDE_BAND = True  # the transformed error (eq. 6) is defined only for |e| < rho
+BOUNDARY_EVENT = "constraint_boundary"  # its boundary is the prescribed band itself
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)

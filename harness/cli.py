@@ -18,6 +18,7 @@ from el_harness import signals
 from el_harness.progress import Progress
 from el_harness.errors import HarnessError, InputError, OutputError
 from el_harness.numfmt import mapping, num, nums
+from el_harness.status import Status
 
 
 class _Parser(argparse.ArgumentParser):
@@ -268,7 +269,7 @@ def cmd_reproduce(args) -> int:
     out_dir = output_dir(args.out)
     with Progress(f"reproduce ({'quick' if args.quick else 'full'})") as bar:
         data = reproduce.reproduce(out_dir, quick=args.quick, workers=args.workers, progress=bar)
-    failed = [r for r in data["runs"] if r["status"] == "error"]
+    failed = [r for r in data["runs"] if r["status"] == Status.ERROR]
     if args.json:
         print(json.dumps(data, indent=2, default=_json_default))
     else:
@@ -372,7 +373,15 @@ def cmd_run(args) -> int:
         print(json.dumps(result.to_json(), indent=2, default=_json_default))
     else:
         print(_format_run(result))
-    return {"completed": 0, "diverged": 1, "boundary": 1, "interrupted": signals.exit_code()}[result.status]
+    return exit_code(result.status)
+
+
+def exit_code(status: Status) -> int:
+    """The exit code of a run that ended with ``status``: 0 completed; 1 diverged, boundary or
+    error; interrupted: the code of the signal that stopped it (130 SIGINT, 143 SIGTERM)."""
+    if status == Status.INTERRUPTED:
+        return signals.exit_code()
+    return {Status.COMPLETED: 0, Status.DIVERGED: 1, Status.BOUNDARY: 1, Status.ERROR: 1}[status]
 
 
 def _format_run(r) -> str:

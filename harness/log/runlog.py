@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from el_harness.log.layout import Layout
+from el_harness.status import Status
 from el_harness.log import RunLogWriter
 
 def default_dir() -> Path:
@@ -236,7 +237,7 @@ class RunLog:
         """Closes the file after an error inside the run: what was written stays readable, and
         a run record with status ``error`` (``interrupted`` for a KeyboardInterrupt) and the
         error's one line says the run did not finish, so the log never looks like a result."""
-        status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "error"
+        status = Status.INTERRUPTED if isinstance(exc, KeyboardInterrupt) else Status.ERROR
         message = " ".join(str(exc).split()) if exc is not None else ""
         if exc is not None and type(exc).__name__ not in message:
             message = f"{type(exc).__name__}: {message}" if message else type(exc).__name__

@@ -53,6 +53,7 @@ from el_harness.sim import engine_backend as eb
 from el_harness.log import runlog
 from el_harness.sim import runner
 from el_harness.errors import InputError
+from el_harness.status import Status
 from el_harness.sim.plant import load_plant, variant_root
 from el_harness.sim.scenario import Scenario
 from el_harness.sim import bundles
@@ -60,8 +61,6 @@ from el_harness.sim.bundles import Controller, Dynamics, Sample, TrueOut, Truth
 from el_harness.sim.bundles import Work as WorkBundle
 from el_harness.sim.views import borrow, borrow_all, head, row
 
-ENGINE_ERROR = max(eb.STATUS_TEXT) + 1
-"""Stop code of a simulation MuJoCo raised an error in (``mju_error``; the batch keeps its state)."""
 FIELD_KEYS = ("mass_scale",)
 """Variant keys a batch gives each simulation as model fields (the rest change the model's structure)."""
 
@@ -122,7 +121,7 @@ class Run(NamedTuple):
     running: np.ndarray
     """uint8: 1 while the simulation runs."""
     status: np.ndarray
-    """int64 stop code (``engine_backend`` codes, ``ENGINE_ERROR``)."""
+    """int64 stop code (``engine_backend``'s, ``ENGINE_ERROR`` included)."""
     done: np.ndarray
     """int64 steps taken."""
     warn0: np.ndarray
@@ -591,23 +590,21 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     for s, sc in enumerate(scenarios):
         steps = int(done[s])
         code = int(status[s])
-        if code == ENGINE_ERROR:
-            st, message = "diverged", f"MuJoCo error at t = {steps * h:.6g} s: {errors[s]}"
-        elif code != eb.OK:
-            st, message = runner.engine_stop(sc, code, steps * h, batch.warning[s, :, 1])
+        if code != eb.OK:
+            st, message = runner.engine_stop(sc, code, steps * h, batch.warning[s, :, 1], errors.get(s, ""))
         elif flags[s]:
-            st, message = "interrupted", f"{flags[s]} at t = {steps * h:.6g} s"
+            st, message = Status.INTERRUPTED, f"{flags[s]} at t = {steps * h:.6g} s"
         else:
-            st, message = "completed", ""
+            st, message = Status.COMPLETED, ""
         records = np.concatenate(blocks[s]) if blocks[s] else np.empty((0, layout.width))
-        if st != "diverged":
+        if st != Status.DIVERGED:
             fin = np.concatenate([final_q[s], final_v[s], z[s]])
         elif len(records):
             last = records[-1]
             fin = np.concatenate([last[cols["q"]], last[cols["qvel"]], z[s]])
         else:
             fin = np.concatenate([np.full(2 * nv, np.nan), z[s]])
-        out = (st, message, steps * h, steps, records, state.per[s], state.glob[s], fin)
+        out = runner.BackendResult(st, message, steps * h, steps, records, state.per[s], state.glob[s], fin)
         result = runner.assemble(sc, "engine", layout, out, wall / nsim, y0s[s])
         result.metrics["compile_time"] = compiled / nsim  # each run's share, as its wall time
         if sinks[s] is not None:
@@ -740,14 +737,14 @@ def run_steps(step0, n, n_running, run, bound, fixed, state, work, log, ids):
 
 
 def _step(batch, ids, run, errors: dict) -> None:
-    """Batch.step; a simulation MuJoCo raised an error in stops with ENGINE_ERROR (its state is kept)."""
+    """Batch.step; a simulation MuJoCo raised an error in stops with ``ENGINE_ERROR`` (its state is kept)."""
     try:
         batch.step(ids)
     except mujoco.batch.SimulationError as exc:
         running, status = run.running, run.status
         for s in exc.ids:
             running[s] = 0
-            status[s] = ENGINE_ERROR
+            status[s] = eb.ENGINE_ERROR
             errors[int(s)] = batch.error(int(s))
 
 

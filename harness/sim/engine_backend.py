@@ -28,8 +28,11 @@ from el_harness.sim.bundles import Dynamics, Sample, TrueOut, Work
 from el_harness.sim.closedloop import plant_dynamics, plant_output
 from el_harness.sim.views import borrow, borrow_all
 
-OK, BOUNDARY, NONFINITE, GUARD, WARNING, TIME_STUCK = range(6)
-STATUS_TEXT = {BOUNDARY: "boundary", NONFINITE: "non-finite state or input", GUARD: "|u| beyond the divergence guard",
+# Stop codes: ints, as the compiled loops write them; ``runner.engine_stop`` maps each to its
+# ``Status`` and message. ENGINE_ERROR only the batch sets, from Python (MuJoCo raised an error).
+# STATUS_TEXT: the message of each code that ends a run as diverged.
+OK, BOUNDARY, NONFINITE, GUARD, WARNING, TIME_STUCK, ENGINE_ERROR = range(7)
+STATUS_TEXT = {NONFINITE: "non-finite state or input", GUARD: "|u| beyond the divergence guard",
                WARNING: "MuJoCo warning (the engine reset its state)", TIME_STUCK: "simulation time did not advance"}
 
 

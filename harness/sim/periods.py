@@ -19,6 +19,7 @@ import math
 
 from el_harness.sim import runner
 from el_harness.errors import InputError
+from el_harness.status import Status
 from el_harness.sim.scenario import Scenario, whole_steps
 
 RESOLUTION = 1.1
@@ -35,7 +36,7 @@ def _stable(sc: Scenario, h: float) -> tuple[bool, str]:
     _check_horizon(sc, h)
     probe = dataclasses.replace(sc, timestep=h, control_period=h, log_enabled=False)
     result = runner.run(probe, "engine")
-    ok = result.status == "completed" and result.steps >= probe.steps_per_control
+    ok = result.status == Status.COMPLETED and result.steps >= probe.steps_per_control
     return ok, f"{result.status} at t = {result.t_end:.4g} s"
 
 

@@ -45,6 +45,7 @@ from el_harness.sim import ode_backend as ob
 from el_harness.log.layout import Layout
 from el_harness.sim.plant import Plant, load_plant, set_integrator
 from el_harness.errors import InputError
+from el_harness.status import Status
 from el_harness.sim.scenario import Scenario, is_whole_steps
 
 BACKENDS = ("engine", "engine-ode", "analytic")
@@ -57,8 +58,8 @@ BLOCK_SECONDS = 0.05  # sim time per compiled block (progress, interrupts and lo
 class RunResult:
     scenario: str
     backend: str
-    status: str
-    """completed | diverged | boundary | interrupted"""
+    status: Status
+    """How the run ended (never ``Status.ERROR``: a run that raises has no result)."""
     message: str
     t_end: float
     steps: int
@@ -85,6 +86,27 @@ class RunResult:
                 "message": self.message, "t_end": self.t_end, "steps": self.steps, "log": self.log,
                 "duration": self.duration, "notes": self.notes, "metrics": self.metrics,
                 "final_state": self.final_state}
+
+
+@dataclasses.dataclass(frozen=True)
+class BackendResult:
+    """What a backend hands back for one run; ``assemble`` turns it into a ``RunResult``."""
+
+    status: Status
+    message: str
+    """Why the run stopped early ("" when it completed)."""
+    t_end: float
+    """Simulated time reached [s]."""
+    steps: int
+    """Engine physics steps (engine) or right-hand-side evaluations (ODE backends)."""
+    records: np.ndarray
+    """(n, layout.width) log rows."""
+    per: np.ndarray
+    """(ny, closedloop.N_PER_OUTPUT) per-output metric accumulators."""
+    glob: np.ndarray
+    """(closedloop.N_GLOBAL,) global metric accumulators."""
+    final_state: np.ndarray
+    """(2 nv + nz,) [q, q̇, z] at t_end (NaN for q, q̇ when a diverged run logged no row)."""
 
 
 class Interrupt:
@@ -210,16 +232,15 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
     return result
 
 
-def assemble(sc: Scenario, backend: str, layout: Layout, out: tuple, wall: float, y0: list) -> RunResult:
+def assemble(sc: Scenario, backend: str, layout: Layout, out: BackendResult, wall: float, y0: list) -> RunResult:
     """The RunResult of a backend's output (metrics, final state, events); no log path yet.
 
     Args:
-      out: (status, message, t_end [s], steps, records (n, layout.width), per-output metric
-        accumulator (ny, N_PER_OUTPUT), global accumulator (N_GLOBAL,), final state
-        [q, q̇, z] (2 nv + nz,)), as the backends return it.
+      out: what the backend returned.
       wall: wall time of the run [s]; y0: the initial output error (ny,).
     """
-    status, message, t_end, steps, rows, per, glob, state = out
+    status, message, t_end, steps = out.status, out.message, out.t_end, out.steps
+    rows, per, glob, state = out.records, out.per, out.glob, out.final_state
     nv = layout.nv
     metrics = finalize_metrics(per, glob, t_end, sc, wall, steps, backend)
     metrics["initial_error"] = y0
@@ -232,15 +253,21 @@ def assemble(sc: Scenario, backend: str, layout: Layout, out: tuple, wall: float
     if glob[cl.G_FIRST_VIOL] < math.inf:
         events.append({"t": float(glob[cl.G_FIRST_VIOL]), "level": "WARNING", "name": "constraint_violation",
                        "message": "|e| reached the prescribed band rho(t)"})
-    if status != "completed":
-        events.append({"t": t_end, "level": "ERROR" if status == "diverged" else "WARNING",
-                       "name": {"boundary": "funnel_boundary" if sc.law.NAME != "nfctsm" else "constraint_boundary",
-                                "diverged": "divergence", "interrupted": "interrupted"}[status], "message": message})
+    if status != Status.COMPLETED:
+        events.append({"t": t_end, "level": "ERROR" if status == Status.DIVERGED else "WARNING",
+                       "name": stop_event(sc.law, status), "message": message})
     events.append({"t": t_end, "level": "INFO", "name": "end", "message": f"status {status}"})
     note = horizon_note(sc) if backend == "engine" else ""
     notes = [note] if note else []
     return RunResult(sc.name, backend, status, message, t_end, steps, wall, metrics, final, layout, rows, events,
                      duration=sc.duration, notes=notes)
+
+
+def stop_event(law, status: Status) -> str:
+    """The name of the event a run that stopped early with ``status`` logs."""
+    if status == Status.BOUNDARY:
+        return contract.option(law, "BOUNDARY_EVENT")
+    return {Status.DIVERGED: "divergence", Status.INTERRUPTED: Status.INTERRUPTED.value}[status]
 
 
 def horizon_note(sc: Scenario) -> str:
@@ -263,7 +290,8 @@ def _initial_error(sc: Scenario, plant: Plant) -> list:
 
 
 def check_start(sc: Scenario, plant: Plant) -> None:
-    """|e(0)| < ρ(0) and a law that is not already at its boundary, before any step.
+    """|e(0)| < ρ(0) (a law that declares ``START_INSIDE_BAND``) and a law that is not already
+    at its boundary, before any step.
 
     Evaluates the law as ``closedloop.controller_eval`` does at t = 0, from Python with the
     plant's and the law's own kernels: a compiled controller here would be one more
@@ -291,7 +319,7 @@ def check_start(sc: Scenario, plant: Plant) -> None:
                            contract.Nominal(M, c, g, p, actuation(plant), f, binv), z,
                            contract.LawOut(np.empty(nu), np.empty_like(z), sg))
     e = np.abs(y - ref.yd)
-    if sc.law.NAME == "nfctsm" and np.any(e >= sg[-1]):
+    if contract.option(sc.law, "START_INSIDE_BAND") and np.any(e >= sg[-1]):
         raise InvalidParameter(f"initial error |e(0)| = {e.max():.4g} must be below rho(0) = {sg[-1]:.4g} "
                                f"(raise controller.rho0)")
     if margin <= 0:
@@ -315,20 +343,24 @@ def engine_block(sc: Scenario) -> tuple[int, int, int]:
     return block, log_every, block // (K * log_every) + 2
 
 
-def engine_stop(sc: Scenario, code: int, t: float, warnings) -> tuple[str, str]:
-    """(status, message) of an engine loop that stopped with ``code`` at time t [s].
+def engine_stop(sc: Scenario, code: int, t: float, warnings, error: str = "") -> tuple[Status, str]:
+    """(status, message) of an engine loop that stopped with ``code`` at time t [s]: the one
+    place the compiled loops' integer stop codes (``engine_backend``) become a ``Status``.
 
     Args:
       warnings: MuJoCo's warning counters (mjNWARN,), named in the message of a warning stop.
+      error: MuJoCo's error text, for ``engine_backend.ENGINE_ERROR`` (batches only).
     """
     if code == eb.BOUNDARY:
-        return "boundary", f"{sc.law.NAME}: gain denominator reached zero at t = {t:.6g} s"
+        return Status.BOUNDARY, f"{sc.law.NAME}: gain denominator reached zero at t = {t:.6g} s"
     if code == eb.WARNING:
         from el_harness.sim.engine import WARNING_NAMES
 
         names = [WARNING_NAMES[i] for i, v in enumerate(warnings) if v]
-        return "diverged", f"MuJoCo warning {', '.join(names)} at t = {t:.6g} s: the engine reset its state"
-    return "diverged", f"{eb.STATUS_TEXT[code]} at t = {t:.6g} s"
+        return Status.DIVERGED, f"MuJoCo warning {', '.join(names)} at t = {t:.6g} s: the engine reset its state"
+    if code == eb.ENGINE_ERROR:
+        return Status.DIVERGED, f"MuJoCo error at t = {t:.6g} s: {error}"
+    return Status.DIVERGED, f"{eb.STATUS_TEXT[code]} at t = {t:.6g} s"
 
 
 def _run_engine(sc, nominal, true, layout, sink, progress, intr):
@@ -353,7 +385,7 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     fixed = (engine_of(model, data), controller_of(sc, nominal), truth_of(sc, nominal, true), forces_of(sc), loop,
              state)
     ext = eb.new_extremes(layout.n_extremes)
-    blocks, step, status, message = [], 0, "completed", ""
+    blocks, step, status, message = [], 0, Status.COMPLETED, ""
     while step < n_total:
         n = min(block, n_total - step)
         buf = np.empty((rows_per_block, layout.width))
@@ -369,15 +401,15 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
         if progress:
             progress(step / n_total)
         if intr.flag:
-            status, message = "interrupted", f"{intr.flag} at t = {step * h:.6g} s"
+            status, message = Status.INTERRUPTED, f"{intr.flag} at t = {step * h:.6g} s"
             break
-    state = np.concatenate([data.qpos, data.qvel, z]) if status != "diverged" else np.concatenate(
+    state = np.concatenate([data.qpos, data.qvel, z]) if status != Status.DIVERGED else np.concatenate(
         [np.full(2 * model.nv, np.nan), z])
-    if status == "diverged" and blocks and sum(len(b) for b in blocks):
+    if status == Status.DIVERGED and blocks and sum(len(b) for b in blocks):
         last = np.concatenate(blocks)[-1]
         state = np.concatenate([last[cols["q"]], last[cols["qvel"]], z])
     records = np.concatenate(blocks) if blocks else np.empty((0, layout.width))
-    return status, message, step * h, step, records, per, glob, state
+    return BackendResult(status, message, step * h, step, records, per, glob, state)
 
 
 def _true_output_differs(sc, nominal, true) -> bool:
@@ -429,7 +461,7 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
         solver = solvers[sc.method](fun, 0.0, X0, sc.duration, rtol=sc.rtol, atol=sc.atol)
     except ValueError as exc:
         raise InputError(f"solver {sc.method}: {exc}") from None
-    status, message = "completed", ""
+    status, message = Status.COMPLETED, ""
     log_dt = 1.0 / sc.log_rate_hz
     per, glob = cl.new_metrics(ny)
     u_prev = np.zeros(nu)
@@ -458,16 +490,16 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
         try:
             msg = solver.step()
         except (ValueError, np.linalg.LinAlgError, ZeroDivisionError, FloatingPointError) as exc:
-            status, message = "diverged", f"solver failed at t = {t_prev:.6g} s: {exc}"
+            status, message = Status.DIVERGED, f"solver failed at t = {t_prev:.6g} s: {exc}"
             break
         if solver.status == "failed":
-            status, message = "diverged", f"solver failed at t = {t_prev:.6g} s: {msg}"
+            status, message = Status.DIVERGED, f"solver failed at t = {t_prev:.6g} s: {msg}"
             break
         t_new, X_new = solver.t, solver.y.copy()
         dense = solver.dense_output()
         stop = None
         if not np.all(np.isfinite(X_new)):
-            stop = ("diverged", f"non-finite state at t = {t_new:.6g} s")
+            stop = (Status.DIVERGED, f"non-finite state at t = {t_new:.6g} s")
         else:
             m_law, m_guard = margins(t_new, X_new)
             if m_law <= 0 or m_guard <= 0:
@@ -481,11 +513,11 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
                     else:
                         hi = mid
                 t_new, X_new = lo, dense(lo)
-                stop = (("boundary", f"{sc.law.NAME}: gain denominator reached zero at t = {hi:.9g} s")
-                        if which == 0 else ("diverged", f"|u| beyond the divergence guard at t = {hi:.6g} s"))
+                stop = ((Status.BOUNDARY, f"{sc.law.NAME}: gain denominator reached zero at t = {hi:.9g} s")
+                        if which == 0 else (Status.DIVERGED, f"|u| beyond the divergence guard at t = {hi:.6g} s"))
         new_warn = engine.new_warnings(data, warn0)
         if new_warn:
-            stop = ("diverged", f"MuJoCo warning {', '.join(new_warn)} at t <= {t_new:.6g} s")
+            stop = (Status.DIVERGED, f"MuJoCo warning {', '.join(new_warn)} at t <= {t_new:.6g} s")
         while n_log * log_dt <= t_new + 1e-12 * max(1.0, t_new):
             tl = n_log * log_dt
             if tl < t_new:
@@ -499,15 +531,15 @@ def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
         elif progress:
             progress(t / sc.duration)
         if not stop and intr.flag:
-            status, message = "interrupted", f"{intr.flag} at t = {t:.6g} s"
-        if pend_t[-1] - prev_t[0] >= BLOCK_SECONDS or status != "completed" or solver.status != "running":
+            status, message = Status.INTERRUPTED, f"{intr.flag} at t = {t:.6g} s"
+        if pend_t[-1] - prev_t[0] >= BLOCK_SECONDS or status != Status.COMPLETED or solver.status != "running":
             emit()
-        if status != "completed":
+        if status != Status.COMPLETED:
             break
     if pend_t:
         emit()
     records = np.concatenate(blocks) if blocks else np.empty((0, layout.width))
-    return status, message, t, nfev[0], records, per, glob, X
+    return BackendResult(status, message, t, nfev[0], records, per, glob, X)
 
 
 def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, per, glob, u_prev, t_final, ext):

@@ -71,6 +71,7 @@ from el_harness.log import runlog
 from el_harness.numfmt import num
 from el_harness.sweep import spec as sweepspec, table as sweeptable  # noqa: E402
 from el_harness.errors import HarnessError, InputError  # noqa: E402
+from el_harness.status import Status  # noqa: E402
 from el_harness.progress import Progress  # noqa: E402
 
 MAX_ATTEMPTS = 3
@@ -135,7 +136,7 @@ def _result_row(item: RunItem, result, collect, batch: int) -> dict:
     share for every run of the batch, named as such."""
     return _row(item, result.status, result.message, t_end=result.t_end, steps=result.steps,
                 wall=result.metrics.get("wall_time"), batch=batch, log=result.log, metrics=result.metrics,
-                collect=collect, final=result.status != "interrupted")
+                collect=collect, final=result.status != Status.INTERRUPTED)
 
 
 def _one_line(exc: BaseException) -> str:
@@ -144,11 +145,11 @@ def _one_line(exc: BaseException) -> str:
 
 
 def error_row(item: RunItem, exc: BaseException, *, final: bool = True) -> dict:
-    return _row(item, "error", _one_line(exc), final=final)
+    return _row(item, Status.ERROR, _one_line(exc), final=final)
 
 
 def _interrupted(item: RunItem) -> dict:
-    return _row(item, "interrupted", f"{signals.latched()} before the run started", final=False)
+    return _row(item, Status.INTERRUPTED, f"{signals.latched()} before the run started", final=False)
 
 
 def execute(task: Task) -> list[dict]:
@@ -486,7 +487,7 @@ def match_previous(runs: list, previous: dict, log_dir: Path) -> Resume:
                 res.renames.append((run.key, log, target))
                 log = target
             row["log"] = str(log)
-        elif row.get("status") != "error":
+        elif row.get("status") != Status.ERROR:
             res.log_missing += 1  # a run that produced a result logs it: the log is what is missing
             continue
         res.kept[run.key] = row
@@ -626,12 +627,12 @@ def _run_locked(spec, out: Path, runs, scenarios, scheduler, n_local, progress, 
     counts = collections.Counter(r["status"] for r in table)
     unfinished = len(runs) - sum(1 for r in table if r.get("final", True))
     # Interrupted only when a run is left to do: a signal after every run has its row changes nothing.
-    interrupted = bool(unfinished) and (signalled or counts.get("interrupted", 0) > 0)
+    interrupted = bool(unfinished) and (signalled or counts.get(Status.INTERRUPTED, 0) > 0)
     return {"spec": spec.name, "out": str(out), "runs": len(runs), "skipped": len(runs) - len(todo),
             "executed": stats["executed"], "missing": len(runs) - len(table), "interrupted": interrupted,
             "superseded": len(res.superseded) + len(late), "superseded_jsonl": str(moved) if moved else None,
             "log_missing": res.log_missing,
-            "status": {s: counts.get(s, 0) for s in sweeptable.STATUSES},
+            "status": {s: counts.get(s, 0) for s in Status},
             "scheduler": scheduler, "workers": n_workers, "validate_time": t_valid, "run_time": t_run,
             "wall_time": time.perf_counter() - t0, "results_csv": str(csv_path), "results_jsonl": str(jsonl_path),
             "figures": figures}
@@ -667,7 +668,7 @@ def _drive(ex, tasks: list[Task], sink, stop: _Stop, n_todo: int, progress, stat
                 rows = [error_row(item, exc) for item in task.runs]
             for row in rows:
                 sink.write(row)
-            stats["executed"] += sum(1 for r in rows if r["status"] != "interrupted")
+            stats["executed"] += sum(1 for r in rows if r["status"] != Status.INTERRUPTED)
             if progress:
                 progress(stats["executed"], n_todo)
         if retry:
@@ -686,7 +687,7 @@ def _lost(task: Task, exc: BaseException, retry: list, cancelled: bool) -> list[
     """A task whose worker process died: retried one run per task, or error rows after MAX_ATTEMPTS."""
     if task.attempt >= MAX_ATTEMPTS or cancelled:
         why = f"the worker process died running this run ({task.attempt} tries): {_one_line(exc)}"
-        return [_row(item, "error", why, final=not cancelled) for item in task.runs]
+        return [_row(item, Status.ERROR, why, final=not cancelled) for item in task.runs]
     for item in task.runs:
         retry.append(dataclasses.replace(task, runs=(item,), batched=False, cost=task.cost / len(task.runs),
                                          attempt=task.attempt + 1))
@@ -735,4 +736,4 @@ def cli_main(args) -> int:
             print("  interrupted: rerun the same command to finish the remaining runs")
     if summary["interrupted"]:
         return signals.exit_code()
-    return 1 if summary["status"]["error"] or summary["missing"] else 0
+    return 1 if summary["status"][Status.ERROR] or summary["missing"] else 0

@@ -18,8 +18,10 @@ import math
 import re
 from pathlib import Path
 
+from el_harness.status import Status
+
 STEP_KEYS = ("simulation.timestep", "simulation.control_period")
-_MARK = {"completed": "ok", "diverged": "D", "boundary": "B", "interrupted": "I", "error": "E"}
+_MARK = {Status.COMPLETED: "ok", Status.DIVERGED: "D", Status.BOUNDARY: "B", Status.INTERRUPTED: "I", Status.ERROR: "E"}
 
 
 def _numeric(values) -> bool:
@@ -73,7 +75,7 @@ def figures(spec, rows: list[dict], out: Path) -> list[Path]:
                         x = row.get(param.key)
                         if y is None or x is None or isinstance(y, (list, dict, str)) or not math.isfinite(y):
                             continue
-                        if (row["status"] == "completed") != ok:
+                        if (row["status"] == Status.COMPLETED) != ok:
                             continue
                         if positions is not None and _ident(x) not in positions:
                             continue
@@ -133,11 +135,11 @@ def _stability(plt, spec, rows, px, py, out: Path) -> Path:
             counts[(xi[x], yi[y])][row["status"]] += 1
     frac = np.full((len(yi), len(xi)), np.nan)
     for (i, j), c in counts.items():
-        frac[j, i] = c["completed"] / sum(c.values())
+        frac[j, i] = c[Status.COMPLETED] / sum(c.values())
     fig, ax = plt.subplots(figsize=(max(4.5, 0.55 * len(xi) + 2.5), max(3.5, 0.45 * len(yi) + 2)))
     im = ax.imshow(frac, origin="lower", cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
     for (i, j), c in counts.items():
-        if c["completed"] in (0, sum(c.values())):
+        if c[Status.COMPLETED] in (0, sum(c.values())):
             text = "+".join(_MARK[s] for s, _ in c.most_common())
         else:
             text = f"{frac[j, i]:.2f}"

@@ -70,6 +70,7 @@ from pathlib import Path
 
 from el_harness import safeout
 from el_harness.errors import InputError
+from el_harness.status import Status
 
 MANIFEST = "sweep.json"
 SUPERSEDED = "superseded.jsonl"
@@ -81,7 +82,6 @@ FILES = (MANIFEST, RESULTS_JSONL, RESULTS_CSV, SUPERSEDED)
 FOLDERS = ("logs", "plots")
 MANIFEST_FORMAT = 1
 FIXED_COLUMNS = ("index", "key", "status", "message", "t_end", "steps", "wall_time_share", "batch_size", "log")
-STATUSES = ("completed", "diverged", "boundary", "interrupted", "error")
 
 
 def flatten_metrics(metrics: dict, collect) -> dict:
@@ -196,8 +196,8 @@ def _row_problem(row, table: bool) -> str | None:
         if not ok(row[name]):
             return f"{name} must be {want}, got {_short(row[name])}"
     if table:
-        if row.get("status") not in STATUSES:
-            return f"status must be one of {', '.join(STATUSES)}, got {_short(row.get('status'))}"
+        if row.get("status") not in tuple(Status):
+            return f"status must be one of {', '.join(Status)}, got {_short(row.get('status'))}"
         if not (row.get("log") is None or isinstance(row["log"], str)):
             return f"log must be a path or null, got {_short(row['log'])}"
         if not isinstance(row.get("final", True), bool):
