@@ -465,7 +465,7 @@ def _append_messages(writer: mcap.writer.Writer, channel_id: int, lts: list[int]
     Does exactly what ``Writer.add_message`` and ``ChunkBuilder.add_message`` of mcap 1.6.0
     do (statistics, chunk time range, message index, record bytes, closing a chunk that
     grows past ``chunk_size``), with one packed header per message instead of ~20 calls;
-    ``tests/test_mcaplog.py`` checks the files are byte-identical to the public path.
+    ``tests/test_log_writer.py`` checks the files are byte-identical to the public path.
     """
     cb = writer._Writer__chunk_builder
     stats = writer._Writer__statistics
