@@ -17,7 +17,7 @@ import sys
 from el_harness import signals
 from el_harness.progress import Progress
 from el_harness.errors import HarnessError, InputError, OutputError
-from el_harness.numfmt import mapping, num, nums
+from el_harness.numfmt import json_default, mapping, num, nums
 from el_harness.status import Status
 
 
@@ -211,7 +211,7 @@ def cmd_replay(args) -> int:
         out["verify"] = replay.verify(path)
         rc = 0 if out["verify"]["passed"] else 1
     if args.json:
-        print(json.dumps(out, indent=2, default=_json_default))
+        print(json.dumps(out, indent=2, default=json_default))
         return rc
     s = out["summary"]
     t_end = s["t_end"]
@@ -271,7 +271,7 @@ def cmd_reproduce(args) -> int:
         data = reproduce.reproduce(out_dir, quick=args.quick, workers=args.workers, progress=bar)
     failed = [r for r in data["runs"] if r["status"] == Status.ERROR]
     if args.json:
-        print(json.dumps(data, indent=2, default=_json_default))
+        print(json.dumps(data, indent=2, default=json_default))
     else:
         print(f"reproduction ({'quick' if args.quick else 'full'}): {len(data['runs'])} runs in "
               f"{num(data['wall_time'], 's')}, report {Path(args.out) / 'report.md'} and report.html")
@@ -344,7 +344,7 @@ def cmd_run(args) -> int:
     sc = scenario.load(args.scenario, args.overrides, args.duration)
     if args.show_config:
         if args.json:
-            print(json.dumps(sc.config, indent=2, default=_json_default))
+            print(json.dumps(sc.config, indent=2, default=json_default))
         else:
             print(scenario.to_toml(sc.config), end="")
         return 0
@@ -354,7 +354,7 @@ def cmd_run(args) -> int:
         with Progress(f"{sc.name}: largest stable control period") as bar:
             res = periods.find_max_period(sc, *(args.period_bounds or periods.DEFAULT_BOUNDS), progress=bar)
         if args.json:
-            print(json.dumps(res, indent=2, default=_json_default))
+            print(json.dumps(res, indent=2, default=json_default))
         elif res["max_stable_period"] is None:
             print(f"{sc.name}: unstable already at the lower bound {num(res['min_unstable_period'], 's')} "
                   f"(integrator {res['integrator']}, horizon {num(res['duration'], 's')}); lower --period-bounds")
@@ -370,7 +370,7 @@ def cmd_run(args) -> int:
         result = runner.run(sc, args.backend, out_dir=args.out,
                             progress=lambda f: bar(f, f"{f * sc.duration:.4g} of {sc.duration:g} s simulated"))
     if args.json:
-        print(json.dumps(result.to_json(), indent=2, default=_json_default))
+        print(json.dumps(result.to_json(), indent=2, default=json_default))
     else:
         print(_format_run(result))
     return exit_code(result.status)
@@ -423,7 +423,7 @@ def cmd_validate(args) -> int:
             out = {"passed": report.passed, "samples": args.samples, "seed": args.seed,
                    "versions": {**_versions(), "pinocchio": refcheck._pin_version()},
                    "reference": report.to_json()}
-            print(json.dumps(out, indent=2, default=_json_default))
+            print(json.dumps(out, indent=2, default=json_default))
         else:
             print(refcheck.format_text(report))
             print("ALL CHECKS PASSED" if report.passed else
@@ -444,7 +444,7 @@ def cmd_validate(args) -> int:
     if args.json:
         out = {"passed": passed, "samples": args.samples, "seed": args.seed,
                "versions": _versions(), "models": {r.plant.name: r.to_json() for r in reports}}
-        print(json.dumps(out, indent=2, default=_json_default))
+        print(json.dumps(out, indent=2, default=json_default))
     else:
         for r in reports:
             print(_format_report(r))
@@ -467,16 +467,6 @@ def _versions() -> dict:
 
     return {"harness": __version__, "mujoco": mujoco.__version__, "numpy": numpy.__version__,
             "scipy": scipy.__version__, "python": platform.python_version()}
-
-
-def _json_default(obj):
-    import numpy as np
-
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 def _format_report(r) -> str:

@@ -51,3 +51,15 @@ def nums(values, sep: str = ", ", unit: str = "") -> str:
 def mapping(d: dict, sep: str = ", ") -> str:
     """``key value`` pairs (a final state, a record), each value as ``num``, sequences in brackets."""
     return sep.join(f"{k} [{nums(v)}]" if _seq(v) else f"{k} {num(v)}" for k, v in d.items())
+
+
+def json_default(obj):
+    """``json.dumps``' ``default`` for numpy values: a scalar as its Python number, an array as
+    nested lists (every digit kept); anything else is not JSON (TypeError)."""
+    import numpy as np
+
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"{type(obj).__name__} is not JSON-serialisable")

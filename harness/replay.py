@@ -24,6 +24,7 @@ import numpy as np
 
 from el_harness.log import runlog
 from el_harness.errors import LogError
+from el_harness.inputs import short
 from el_harness.log.reader import SALVAGE_RECORD, SALVAGED_STATUS
 from el_harness.log import read_log, read_summary
 from el_harness.numfmt import num
@@ -159,9 +160,9 @@ class _Comparison:
         if isinstance(logged, dict) and isinstance(new, dict):
             for k in sorted(set(logged) | set(new), key=str):
                 if k not in logged:
-                    self.problems.append(f"{what}.{k}: missing from the log (the re-run has {_short(new[k])})")
+                    self.problems.append(f"{what}.{k}: missing from the log (the re-run has {short(new[k])})")
                 elif k not in new:
-                    self.problems.append(f"{what}.{k}: in the log ({_short(logged[k])}), not in the re-run")
+                    self.problems.append(f"{what}.{k}: in the log ({short(logged[k])}), not in the re-run")
                 else:
                     self.value(f"{what}.{k}", logged[k], new[k])
             return
@@ -176,7 +177,7 @@ class _Comparison:
         self.values += 1
         if logged != new:
             self.identical = False
-            self.problems.append(f"{what}: {_short(logged)} in the log, {_short(new)} in the re-run")
+            self.problems.append(f"{what}: {short(logged)} in the log, {short(new)} in the re-run")
 
 
 def _numeric(v) -> bool:
@@ -194,11 +195,6 @@ def _floats(v):
     if isinstance(v, list):
         return [_floats(x) for x in v]
     return math.nan if v is None else v
-
-
-def _short(v) -> str:
-    s = repr(v)
-    return s if len(s) < 60 else s[:57] + "..."
 
 
 def verify(path) -> dict:
@@ -235,7 +231,7 @@ def verify(path) -> dict:
     cmp = _Comparison(0.0 if not diffs else CROSS_VERSION_TOLERANCE)
     fmt = rec.get("log_format", 1)
     if fmt not in range(1, runlog.LOG_FORMAT + 1) or isinstance(fmt, bool):
-        cmp.problems.append(f"scenario.log_format {_short(fmt)}: not a log format this harness reads "
+        cmp.problems.append(f"scenario.log_format {short(fmt)}: not a log format this harness reads "
                             f"(1 to {runlog.LOG_FORMAT})")
     scenario_keys = {"name", "backend", "config"} | ({"log_format"} if fmt != 1 else set())
     if set(rec) != scenario_keys:
@@ -282,8 +278,8 @@ def verify(path) -> dict:
         for k in sorted(set(run_logged) - expected - set(VOLATILE_RUN_KEYS) - {"recorded_status"}):
             cmp.problems.append(f"run.{k}: not part of a format-{fmt} run record")
         if run_logged.get("message_counts") != data.message_counts:
-            cmp.problems.append(f"run.message_counts: the run record says {_short(run_logged.get('message_counts'))}, "
-                                f"the log holds {_short(data.message_counts)}")
+            cmp.problems.append(f"run.message_counts: the run record says {short(run_logged.get('message_counts'))}, "
+                                f"the log holds {short(data.message_counts)}")
         for k in sorted(set(run_logged) | set(run_new)):
             if k in VOLATILE_RUN_KEYS:
                 continue
@@ -341,7 +337,7 @@ def check_plugins(path, record, config: dict) -> None:
                                f"not importing it")
             continue
         if not isinstance(rec, dict) or not isinstance(rec.get("reference"), str) or rec["reference"] != name:
-            raise LogError(f"{path}: the plugins record's {kind} does not match the scenario's ({_short(name)})")
+            raise LogError(f"{path}: the plugins record's {kind} does not match the scenario's ({short(name)})")
         if not plugins.is_reference(rec["reference"]):
             continue  # registered from code by name: the caller registers it again
         found = plugins.locate(rec["reference"])

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from el_harness.errors import ModelError
+from el_harness.inputs import one_line, real, real_array
 
 # dm_control imports a GL backend at import time; the harness never renders.
 os.environ.setdefault("MUJOCO_GL", "disable")
@@ -29,7 +30,7 @@ def load_root(path: str | os.PathLike) -> mjcf.RootElement:
     try:
         return mjcf.from_path(str(path))
     except Exception as exc:  # PyMJCF raises many types; all mean "not a usable MJCF".
-        raise ModelError(f"cannot parse MJCF {path}: {_one_line(exc)}") from None
+        raise ModelError(f"cannot parse MJCF {path}: {one_line(exc)}") from None
 
 
 def compile_root(root: mjcf.RootElement) -> mujoco.MjModel:
@@ -37,7 +38,7 @@ def compile_root(root: mjcf.RootElement) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
     except Exception as exc:
-        raise ModelError(f"MJCF does not compile: {_one_line(exc)}") from None
+        raise ModelError(f"MJCF does not compile: {one_line(exc)}") from None
 
 
 def compile_path(path: str | os.PathLike) -> mujoco.MjModel:
@@ -48,7 +49,7 @@ def compile_path(path: str | os.PathLike) -> mujoco.MjModel:
     try:
         return mujoco.MjModel.from_xml_path(str(path))
     except Exception as exc:
-        raise ModelError(f"MJCF {path} does not compile: {_one_line(exc)}") from None
+        raise ModelError(f"MJCF {path} does not compile: {one_line(exc)}") from None
 
 
 def mjcf_xml(model_or_root) -> str:
@@ -61,40 +62,6 @@ def mjcf_xml(model_or_root) -> str:
         out = Path(tmp) / "model.xml"
         mujoco.mj_saveLastXML(str(out), model_or_root)
         return out.read_text()
-
-
-def real_values(value, what: str) -> np.ndarray:
-    """A variant value: one real number or a flat list of them, as a float array (0-d for a
-    number). Strings, booleans, tables and nested lists raise ModelError naming ``what``."""
-    def real(v):
-        return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-
-    if real(value):
-        items = [value]
-    elif isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim == 1):
-        items = list(value)
-    else:
-        items = None
-    if items is None or not all(real(v) for v in items):
-        shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
-        raise ModelError(f"{what} must be a number or a list of numbers, got {shown}")
-    try:
-        arr = np.array([float(v) for v in items])
-    except OverflowError:  # an integer beyond float range
-        raise ModelError(f"{what} must be finite, got {value!r}") from None
-    return arr.reshape(()) if real(value) else arr
-
-
-def real_number(value, what: str) -> float:
-    """One real number (not a list, bool or string) as a float; ModelError otherwise."""
-    arr = real_values(value, what)
-    if arr.ndim:
-        raise ModelError(f"{what} must be a number, got {value!r}")
-    return float(arr)
-
-
-def _one_line(exc: BaseException) -> str:
-    return " ".join(str(exc).split())
 
 
 def check_common(model: mujoco.MjModel, name: str, joints: tuple[tuple[str, int], ...],
@@ -211,7 +178,7 @@ def mass_scales(mass_scale, bodies: tuple[str, ...], name: str) -> np.ndarray:
     Raises:
       ModelError: wrong length, or a factor that is not positive and finite.
     """
-    scale = real_values(mass_scale, f"{name}: mass_scale")
+    scale = real_array(mass_scale, f"{name}: mass_scale", ModelError)
     if scale.ndim == 1 and scale.shape != (len(bodies),):
         raise ModelError(f"{name}: mass_scale must be one number or {len(bodies)}, got {mass_scale!r}")
     scale = np.broadcast_to(scale, (len(bodies),))
@@ -222,7 +189,7 @@ def mass_scales(mass_scale, bodies: tuple[str, ...], name: str) -> np.ndarray:
 
 def length_scale(value, name: str) -> float:
     """``length_scale`` as one positive finite factor; ModelError otherwise."""
-    s = real_number(value, f"{name}: length_scale")
+    s = real(value, f"{name}: length_scale", ModelError)
     if not (np.isfinite(s) and s > 0):
         raise ModelError(f"{name}: length_scale must be positive and finite, got {value!r}")
     return s

@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from el_harness.errors import ModelError
+from el_harness import inputs
 from el_harness.models import base
 
 NAME = "mass_on_car"
@@ -272,13 +273,13 @@ def build(*, mass_scale: float | tuple[float, float] = 1.0, length_scale: float 
     base.scale_lengths(root, base.length_scale(length_scale, NAME), NAME)
     joint_s = root.find("joint", "s")
     if alpha is not None:
-        alpha = base.real_number(alpha, f"{NAME}: alpha")
+        alpha = inputs.real(alpha, f"{NAME}: alpha", ModelError)
         if not (math.isfinite(alpha) and 0 < alpha <= math.pi / 2):
             raise ModelError(f"{NAME}: alpha must lie in (0, pi/2], got {alpha!r}")
         joint_s.axis = [math.cos(alpha), 0.0, math.sin(alpha)]
     for attr, value in (("stiffness", k), ("damping", d)):
         if value is not None:
-            value = base.real_number(value, f"{NAME}: {attr}")
+            value = inputs.real(value, f"{NAME}: {attr}", ModelError)
             if not (math.isfinite(value) and value >= 0):
                 raise ModelError(f"{NAME}: {attr} must be >= 0 and finite, got {value!r}")
             setattr(joint_s, attr, value)

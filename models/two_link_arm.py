@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from el_harness.errors import ModelError
+from el_harness import inputs
 from el_harness.models import base
 
 NAME = "two_link_arm"
@@ -326,7 +327,7 @@ def build(*, payload_mass: float = 0.0, mass_scale: float | tuple[float, float] 
     root = base.load_root(XML_PATH) if root is None else root
     scale = mass_scales(mass_scale)
     lscale = base.length_scale(length_scale, NAME)
-    payload_mass = base.real_number(payload_mass, f"{NAME}: payload_mass")
+    payload_mass = inputs.real(payload_mass, f"{NAME}: payload_mass", ModelError)
     if not math.isfinite(payload_mass) or payload_mass < 0:
         raise ModelError(f"{NAME}: payload_mass must be >= 0 and finite, got {payload_mass!r}")
     scale_masses(root, scale)

@@ -48,3 +48,13 @@ def test_units_sequences_and_mappings():
     assert nums(np.array([[1.0, 2.5], [3.0, 4.0]])) == "[1, 2.5], [3, 4]"
     assert nums(3.0) == "3" and num([0.25, 0.5]) == "0.25, 0.5" and nums([1e-3, 2e-3], unit="s") == "0.001 s, 0.002 s"
     assert mapping({"q": [0.4794249463458944, 0.8414691089983762], "n": 3}) == "q [0.4794, 0.8415], n 3"
+
+
+def test_json_default_keeps_every_digit_of_numpy_values():
+    import json
+
+    value = {"a": np.float64(0.1) + np.float64(0.2), "b": np.arange(3), "c": np.int64(7), "d": np.bool_(True)}
+    assert json.loads(json.dumps(value, default=numfmt.json_default)) == {"a": 0.30000000000000004, "b": [0, 1, 2],
+                                                                          "c": 7, "d": True}
+    with pytest.raises(TypeError):
+        json.dumps({"x": object()}, default=numfmt.json_default)

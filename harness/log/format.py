@@ -45,6 +45,7 @@ from mcap.records import Chunk
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
 from el_harness import __version__
+from el_harness.numfmt import json_default
 
 MAGIC = b"\x89MCAP0\r\n"
 LIBRARY = f"el-harness/{__version__}; {LIBRARY_IDENTIFIER}"
@@ -322,14 +323,6 @@ def decode_event(data: bytes, index: int) -> dict:
     return ev
 
 
-def _json_default(v):
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    raise TypeError(f"{type(v).__name__} is not JSON-serialisable")
-
-
 def encode_metadata(record: Mapping) -> dict[str, str]:
     """MCAP metadata (str -> str): strings as they are, other values as JSON text.
 
@@ -348,7 +341,7 @@ def encode_metadata(record: Mapping) -> dict[str, str]:
             out[k] = v
         else:
             try:
-                out[k] = json.dumps(v, default=_json_default, sort_keys=False)
+                out[k] = json.dumps(v, default=json_default, sort_keys=False)
             except (TypeError, ValueError) as e:
                 raise ValueError(f"metadata value of {k!r} cannot be JSON-encoded: {e}") from None
             encoded.append(k)

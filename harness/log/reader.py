@@ -34,6 +34,7 @@ from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkInde
                           Metadata, MetadataIndex, Schema, Statistics)
 
 from el_harness.errors import InputError, LogError
+from el_harness.inputs import short
 from el_harness.log.format import (DATA_END_SIZE, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FOOTER_SIZE, MAGIC,
                                MESSAGE_ENCODING, MSG_HEADER, REC_HEADER, SCHEMA_ENCODING,
                                ChannelFormat, FormatError, attachment_crc_ok, chunk_data,
@@ -506,7 +507,7 @@ def _cross_check(scan: _DataScan, summary: _Summary) -> None:
                        (stats.message_start_time, stats.message_end_time)))
     for what, have, said in checks:
         if have != said:
-            raise FormatError(None, f"{what}: the data section has {_short(have)}, the summary says {_short(said)}")
+            raise FormatError(None, f"{what}: the data section has {short(have, 80)}, the summary says {short(said, 80)}")
 
 
 def _decode(path: pathlib.Path, scan: _DataScan, summary: _Summary, wanted: set[str] | None) -> LogData:
@@ -681,11 +682,6 @@ def _parse_indexed(rec: bytes, offset: int, opcode: int, record_type):
 
 def _where(path: pathlib.Path, e: FormatError) -> str:
     return f"{path}: {e}" + (f" (record at offset {e.offset})" if e.offset is not None else "")
-
-
-def _short(v) -> str:
-    s = repr(v)
-    return s if len(s) < 80 else s[:77] + "..."
 
 
 # --- recover ----------------------------------------------------------------------------------

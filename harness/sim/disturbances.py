@@ -22,7 +22,9 @@ import math
 
 import numpy as np
 
+from el_harness import inputs
 from el_harness.errors import InvalidParameter
+from el_harness.inputs import short
 
 KINDS = ("none", "constant", "step", "sinusoid", "multisine", "noise")
 MAX_MAGNITUDE = 1e10  # beyond this MuJoCo resets the state; reject before any step
@@ -51,55 +53,24 @@ class CompiledForces:
         return out
 
 
-def _is_real(v) -> bool:
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
-
-
-def real_array(value, key: str) -> np.ndarray:
-    """A number or a (flat) list of numbers as a float array; InvalidParameter otherwise
-    (strings, booleans, tables, nested lists are not numbers)."""
-    listed = isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim == 1)
-    items = list(value) if listed else [value.item() if isinstance(value, np.ndarray) and value.ndim == 0 else value]
-    if not all(_is_real(v) for v in items):
-        raise InvalidParameter(f"{key} must be a number or a list of numbers, got {_short(value)}")
-    try:
-        arr = np.array([float(v) for v in items])
-    except OverflowError:  # an integer beyond float range
-        raise InvalidParameter(f"{key} is too large, got {_short(value)}") from None
-    return arr if listed else arr.reshape(())
-
-
-def real(value, key: str) -> float:
-    """One number (not a bool, string or list) as a float; InvalidParameter otherwise."""
-    arr = real_array(value, key)
-    if arr.ndim:
-        raise InvalidParameter(f"{key} must be a number, got {_short(value)}")
-    return float(arr)
-
-
 def count(value, key: str, low: int, high: int) -> int:
     """An integer in [low, high] (not a bool or a float); InvalidParameter otherwise."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
-        raise InvalidParameter(f"{key} must be an integer in [{low}, {high}], got {_short(value)}")
+        raise InvalidParameter(f"{key} must be an integer in [{low}, {high}], got {short(value)}")
     return int(value)
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def per_dof(value, n: int, key: str, *, allow_inf: bool = False) -> np.ndarray:
     """A number (every dof) or a list of ``n`` numbers, finite (``allow_inf``: or ±inf) and at
     most 1e10 in magnitude."""
-    arr = real_array(value, key)
+    arr = inputs.real_array(value, key)
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
-        raise InvalidParameter(f"{key} must be a number or a list of {n}, got {_short(value)}")
+        raise InvalidParameter(f"{key} must be a number or a list of {n}, got {short(value)}")
     finite = np.isfinite(arr)
     if np.any(np.isnan(arr)) or (not allow_inf and not np.all(finite)) or np.any(np.abs(arr[finite]) > MAX_MAGNITUDE):
-        raise InvalidParameter(f"{key} must be finite and at most 1e10 in magnitude, got {_short(value)}")
+        raise InvalidParameter(f"{key} must be finite and at most 1e10 in magnitude, got {short(value)}")
     return arr
 
 
@@ -129,7 +100,7 @@ def compile_forces(components: list[dict], nv: int) -> CompiledForces:
     for c in components:
         kind = c["kind"]
         if not isinstance(kind, str) or kind not in KINDS:
-            raise InvalidParameter(f"disturbance kind must be one of {KINDS}, got {_short(kind)}")
+            raise InvalidParameter(f"disturbance kind must be one of {KINDS}, got {short(kind)}")
         amp = per_dof(c.get("amplitude", 0.0), nv, "disturbance.amplitude")
         bias += per_dof(c.get("bias", 0.0), nv, "disturbance.bias")
         if kind in ("none",):
@@ -137,16 +108,16 @@ def compile_forces(components: list[dict], nv: int) -> CompiledForces:
         if kind == "constant":
             bias += amp
         elif kind == "step":
-            t0 = real(c.get("t_step", 0.0), "disturbance.t_step")
+            t0 = inputs.real(c.get("t_step", 0.0), "disturbance.t_step")
             if not math.isfinite(t0) or t0 < 0:
                 raise InvalidParameter(f"disturbance.t_step must be >= 0 and finite, got {t0!r}")
             steps += [[j, t0, a] for j, a in enumerate(amp) if a != 0]
         elif kind in ("sinusoid", "multisine"):
-            omega = np.atleast_1d(real_array(c.get("omega", 1.0), "disturbance.omega"))
-            phase = np.atleast_1d(real_array(c.get("phase", 0.0), "disturbance.phase"))
+            omega = np.atleast_1d(inputs.real_array(c.get("omega", 1.0), "disturbance.omega"))
+            phase = np.atleast_1d(inputs.real_array(c.get("phase", 0.0), "disturbance.phase"))
             if phase.size not in (1, omega.size):
                 raise InvalidParameter(f"disturbance.phase must be one number or one per omega ({omega.size}), "
-                                       f"got {_short(c.get('phase'))}")
+                                       f"got {short(c.get('phase'))}")
             phase = np.broadcast_to(phase, omega.shape)
             if not np.all(np.isfinite(omega)) or np.any(omega <= 0) or not np.all(np.isfinite(phase)):
                 raise InvalidParameter(f"disturbance.omega must be positive and finite, got {c.get('omega')!r}")
@@ -156,7 +127,7 @@ def compile_forces(components: list[dict], nv: int) -> CompiledForces:
                 if a != 0:
                     tones += [[j, a / omega.size, w, p] for w, p in zip(omega, phase)]
         elif kind == "noise":
-            bw = real(c.get("bandwidth", 20.0), "disturbance.bandwidth")
+            bw = inputs.real(c.get("bandwidth", 20.0), "disturbance.bandwidth")
             n = count(c.get("tones", 32), "disturbance.tones", 1, MAX_TONES)
             if not (math.isfinite(bw) and bw > 0):
                 raise InvalidParameter(f"disturbance noise needs bandwidth > 0 and tones >= 1, got {bw!r}, {n!r}")
@@ -177,7 +148,7 @@ def compile_sensor_noise(q_std, qvel_std, bandwidth: float, tones: int, seed: in
     std = np.concatenate([per_dof(q_std, nv, "sensor_noise.q_std"), per_dof(qvel_std, nv, "sensor_noise.qvel_std")])
     if np.any(std < 0):
         raise InvalidParameter(f"sensor noise std must be >= 0, got {std.tolist()}")
-    bandwidth = real(bandwidth, "sensor_noise.bandwidth")
+    bandwidth = inputs.real(bandwidth, "sensor_noise.bandwidth")
     tones = count(tones, "sensor_noise.tones", 1, MAX_TONES)
     seed = count(seed, "sensor_noise.seed", 0, 2**63 - 1)
     if not (math.isfinite(bandwidth) and bandwidth > 0):

@@ -18,6 +18,7 @@ import numpy as np
 
 from el_harness import models
 from el_harness.errors import ModelError
+from el_harness.inputs import one_line
 from el_harness.models import base
 from el_harness.models import contract as model_contract
 
@@ -75,7 +76,7 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
         try:
             model = mujoco.MjModel.from_xml_string(xml)
         except Exception as exc:
-            raise ModelError(f"the given MJCF text does not compile: {base._one_line(exc)}") from None
+            raise ModelError(f"the given MJCF text does not compile: {one_line(exc)}") from None
         if timestep is not None or integrator is not None:
             names = {v: k for k, v in INTEGRATORS.items()}
             set_integrator(model, integrator or names[int(model.opt.integrator)],

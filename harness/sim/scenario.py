@@ -33,6 +33,7 @@ from el_harness.controllers import contract
 from el_harness.models import contract as model_contract
 from el_harness.sim import disturbances
 from el_harness.errors import InputError, InvalidParameter
+from el_harness.inputs import number, short, unknown_key
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -96,9 +97,7 @@ def _unknown(key: str, valid, where: str):
     removed = REMOVED_KEYS.get(f"{where}{key}")
     if removed:
         return InputError(f"unknown key '{where}{key}': {removed}")
-    near = difflib.get_close_matches(str(key), [str(v) for v in valid], n=1, cutoff=0.5)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
-    return InputError(f"unknown key '{where}{key}'{hint} (valid: {', '.join(sorted(map(str, valid)))})")
+    return unknown_key(key, sorted(map(str, valid)), where)
 
 
 def _check_keys(table: dict, valid, where: str):
@@ -113,25 +112,7 @@ def _table(parent: dict, key: str, where: str) -> dict:
     """``parent[key]`` (default: empty), which must be a TOML table."""
     value = parent.get(key, {})
     if not isinstance(value, dict):
-        raise InputError(f"[{where}] must be a table, got {type(value).__name__} {_short(value)}")
-    return value
-
-
-def _short(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _number(value, key: str, *, positive=False, allow_inf=False, allow_none=False):
-    if value is None and allow_none:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(f"{key} must be a number, got {value!r}")
-    value = float(value)
-    if math.isnan(value) or (math.isinf(value) and not allow_inf):
-        raise InputError(f"{key} must be finite, got {value!r}")
-    if positive and not value > 0:
-        raise InputError(f"{key} must be > 0, got {value!r}")
+        raise InputError(f"[{where}] must be a table, got {type(value).__name__} {short(value)}")
     return value
 
 
@@ -391,9 +372,9 @@ def resolve(raw: dict, name: str, *, from_log: bool = False, base: Path | None =
     sim_t = raw.get("simulation", {})
     _check_keys(sim_t, SIMULATION_DEFAULTS, "simulation.")
     sim = {**SIMULATION_DEFAULTS, **sim_t}
-    duration = _number(sim["duration"], "simulation.duration", positive=True)
-    timestep = _number(sim["timestep"], "simulation.timestep", positive=True)
-    period = _number(sim["control_period"], "simulation.control_period", positive=True, allow_none=True)
+    duration = number(sim["duration"], "simulation.duration", positive=True)
+    timestep = number(sim["timestep"], "simulation.timestep", positive=True)
+    period = number(sim["control_period"], "simulation.control_period", positive=True, allow_none=True)
     period = timestep if period is None else period
     steps = duration / timestep
     if not (steps <= MAX_STEPS and whole_steps(duration, timestep) >= 1):
@@ -415,15 +396,15 @@ def resolve(raw: dict, name: str, *, from_log: bool = False, base: Path | None =
                          f"got {sim['integrator']!r}{hint}")
     if sim["method"] not in ("Radau", "BDF", "LSODA", "RK45", "DOP853"):
         raise InvalidParameter(f"simulation.method must be Radau, BDF, LSODA, RK45 or DOP853, got {sim['method']!r}")
-    rtol = _number(sim["rtol"], "simulation.rtol", positive=True)
-    atol = _number(sim["atol"], "simulation.atol", positive=True)
-    u_guard = _number(sim["u_guard"], "simulation.u_guard", positive=True)
+    rtol = number(sim["rtol"], "simulation.rtol", positive=True)
+    atol = number(sim["atol"], "simulation.atol", positive=True)
+    u_guard = number(sim["u_guard"], "simulation.u_guard", positive=True)
 
     # [logging]
     log_t = raw.get("logging", {})
     _check_keys(log_t, LOGGING_DEFAULTS, "logging.")
     log = {**LOGGING_DEFAULTS, **log_t}
-    rate = _number(log["rate_hz"], "logging.rate_hz", positive=True)
+    rate = number(log["rate_hz"], "logging.rate_hz", positive=True)
     if rate * timestep > 1 + 1e-9:
         raise InvalidParameter(f"logging.rate_hz ({rate:g}) must not exceed one row per physics step "
                                f"(1 / simulation.timestep = {1 / timestep:g} Hz)")
@@ -469,9 +450,9 @@ def _mjcf_file(model_t: dict, from_log: bool) -> tuple[Path | None, str | None]:
         return None, None
     value, pinned = model_t["mjcf"], model_t.get("mjcf_sha256")
     if not isinstance(value, str) or not value.strip():
-        raise InputError(f"model.mjcf must be the path of an MJCF file, got {_short(value)}")
+        raise InputError(f"model.mjcf must be the path of an MJCF file, got {short(value)}")
     if pinned is not None and not (isinstance(pinned, str) and re.fullmatch(r"[0-9a-f]{64}", pinned)):
-        raise InputError(f"model.mjcf_sha256 must be 64 lowercase hex digits, got {_short(pinned)}")
+        raise InputError(f"model.mjcf_sha256 must be 64 lowercase hex digits, got {short(pinned)}")
     path = Path(value).expanduser()
     path = path if path.is_absolute() else Path.cwd() / path
     if from_log:  # a log re-runs its attached MJCF; the file need not exist any more
@@ -511,7 +492,7 @@ def _drop_removed(raw: dict) -> tuple[str, ...]:
             table = table.get(part) if isinstance(table, dict) else None
         if isinstance(table, dict) and key in table:
             value = table.pop(key)
-            notes.append(f"{dotted} = {_short(value)} in the log's scenario record ignored: {why}")
+            notes.append(f"{dotted} = {short(value)} in the log's scenario record ignored: {why}")
     return tuple(notes)
 
 

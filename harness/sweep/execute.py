@@ -57,7 +57,6 @@ import math
 import multiprocessing
 import os
 import signal
-import sys
 import threading
 import time
 from pathlib import Path
@@ -72,6 +71,7 @@ from el_harness.numfmt import num
 from el_harness.sweep import spec as sweepspec, table as sweeptable  # noqa: E402
 from el_harness.errors import HarnessError, InputError  # noqa: E402
 from el_harness.status import Status  # noqa: E402
+from el_harness.inputs import one_line  # noqa: E402
 from el_harness.progress import Progress  # noqa: E402
 
 MAX_ATTEMPTS = 3
@@ -139,13 +139,8 @@ def _result_row(item: RunItem, result, collect, batch: int) -> dict:
                 collect=collect, final=result.status != Status.INTERRUPTED)
 
 
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return text if isinstance(exc, HarnessError) else f"{type(exc).__name__}: {text}"
-
-
 def error_row(item: RunItem, exc: BaseException, *, final: bool = True) -> dict:
-    return _row(item, Status.ERROR, _one_line(exc), final=final)
+    return _row(item, Status.ERROR, one_line(exc, typed=True), final=final)
 
 
 def _interrupted(item: RunItem) -> dict:
@@ -346,7 +341,7 @@ def _hello(address: str, connection_args: dict, timeout: float) -> None:
     if thread.is_alive() or isinstance(box.get("error"), (TimeoutError, asyncio.TimeoutError)):
         raise InputError(f"{where} did not answer within {num(timeout, 's')} (is it a Dask scheduler, and running?)")
     if "error" in box:
-        raise InputError(f"cannot reach {where}: {_one_line(box['error'])}")
+        raise InputError(f"cannot reach {where}: {one_line(box['error'], typed=True)}")
     reply = box.get("reply")
     if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
         raise InputError(f"{where} answered, but not as a Dask scheduler")
@@ -369,7 +364,7 @@ class _Dask:
             # answered a moment ago: the client's own handshake follows at once
             self.client = Client(address, timeout=f"{timeout}s", security=security)
         except Exception as exc:  # noqa: BLE001 - any failure to connect is the address's, in one line
-            raise InputError(f"cannot reach the Dask scheduler at {address}: {_one_line(exc)}") from None
+            raise InputError(f"cannot reach the Dask scheduler at {address}: {one_line(exc, typed=True)}") from None
         self.pool = self.client.get_executor(pure=False)
         self.workers = max(1, sum(w.get("nthreads", 1) for w in self.client.scheduler_info()["workers"].values()))
 
@@ -686,7 +681,7 @@ def _drive(ex, tasks: list[Task], sink, stop: _Stop, n_todo: int, progress, stat
 def _lost(task: Task, exc: BaseException, retry: list, cancelled: bool) -> list[dict]:
     """A task whose worker process died: retried one run per task, or error rows after MAX_ATTEMPTS."""
     if task.attempt >= MAX_ATTEMPTS or cancelled:
-        why = f"the worker process died running this run ({task.attempt} tries): {_one_line(exc)}"
+        why = f"the worker process died running this run ({task.attempt} tries): {one_line(exc, typed=True)}"
         return [_row(item, Status.ERROR, why, final=not cancelled) for item in task.runs]
     for item in task.runs:
         retry.append(dataclasses.replace(task, runs=(item,), batched=False, cost=task.cost / len(task.runs),

@@ -56,6 +56,7 @@ import tomli_w
 from el_harness import _numba_cache
 from el_harness.sim import runner, scenario
 from el_harness.errors import HarnessError, InputError
+from el_harness.inputs import number, unknown_key
 
 TOP_KEYS = ("base", "backend", "duration", "log_rate_hz", "scheduler", "workers", "batch_size", "batch_threads",
             "collect", "plots", "set", "params")
@@ -195,21 +196,15 @@ def toml_value(v: Any) -> str:
     return text[len("v = "):].rstrip("\n")
 
 
-def _unknown(key: str, valid, where: str) -> InputError:
-    near = difflib.get_close_matches(str(key), list(valid), n=1, cutoff=0.5)
-    hint = f"; did you mean {near[0]!r}?" if near else ""
-    return InputError(f"unknown key '{where}{key}'{hint} (valid: {', '.join(valid)})")
-
-
 def _positive_int(value, key: str, *, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise InputError(f"{key} must be an integer >= {minimum}, got {value!r}")
     return value
 
 
-def _number(value, key: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{key} must be a finite number, got {value!r}")
+def _number(value, key: str) -> int | float:
+    """A finite number as given: an integer stays one (a range of integers stays integers)."""
+    number(value, key)
     return value
 
 
@@ -272,7 +267,7 @@ def parse_param(key: str, table: Any) -> Param:
         raise InputError(f"{where} must be a list of values or a table (values | start/stop/num | random)")
     for k in table:
         if k not in PARAM_KEYS:
-            raise _unknown(k, PARAM_KEYS, f"{where}.")
+            raise unknown_key(k, PARAM_KEYS, f"{where}.")
     kinds = [k for k in ("values", "random") if k in table] + (["range"] if "start" in table or "stop" in table else [])
     if len(kinds) != 1:
         raise InputError(f"{where} needs exactly one of values = [...], start/stop/num or random = {{...}}, "
@@ -313,7 +308,7 @@ def parse_param(key: str, table: Any) -> Param:
             raise InputError(f"{where}.random must be a table {{low, high, num, seed, log}}")
         for k in rnd:
             if k not in RANDOM_KEYS:
-                raise _unknown(k, RANDOM_KEYS, f"{where}.random.")
+                raise unknown_key(k, RANDOM_KEYS, f"{where}.random.")
         for k in ("low", "high", "num"):
             if k not in rnd:
                 raise InputError(f"{where}.random needs low, high and num (missing {k})")
@@ -359,7 +354,7 @@ def parse(raw: dict, path: Path | None = None) -> SweepSpec:
     """Builds a SweepSpec from the file's table (``path`` resolves a relative ``base``)."""
     for k in raw:
         if k not in TOP_KEYS:
-            raise _unknown(k, TOP_KEYS, "")
+            raise unknown_key(k, TOP_KEYS, "")
     if "base" not in raw or not isinstance(raw["base"], str):
         raise InputError("a sweep needs base = a registered scenario name or a scenario file")
     base = raw["base"]
@@ -397,7 +392,7 @@ def parse(raw: dict, path: Path | None = None) -> SweepSpec:
         raise InputError(f"collect must be a non-empty list of metric names, got {collect!r}")
     for c in collect:
         if c not in METRICS:
-            raise _unknown(c, METRICS, "collect: ")
+            raise unknown_key(c, METRICS, "collect: ")
     plots = _bool(raw.get("plots", True), "plots")
     fixed = raw.get("set", {})
     if not isinstance(fixed, dict):

@@ -70,6 +70,7 @@ from pathlib import Path
 
 from el_harness import safeout
 from el_harness.errors import InputError
+from el_harness.inputs import short
 from el_harness.status import Status
 
 MANIFEST = "sweep.json"
@@ -206,8 +207,8 @@ def _row_problem(row, table: bool) -> str | None:
 
 
 def _short(v) -> str:
-    text = json.dumps(v, default=repr)
-    return text if len(text) <= 40 else text[:37] + "..."
+    """A row's value in a damage message: as the table's JSON holds it, cut short."""
+    return short(v, 40, lambda x: json.dumps(x, default=repr))
 
 
 _PARTIAL_TOKEN = re.compile(r"[-+.\w]+$")
