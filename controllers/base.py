@@ -13,7 +13,6 @@ What each law module provides, and the bundles its kernel receives, is the contr
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -69,10 +68,6 @@ def per_output(value, ny: int, name: str) -> np.ndarray:
     if arr.shape != (ny,):
         raise InvalidParameter(f"{name} must be a scalar or have {ny} entries, got {arr.tolist()}")
     return arr.copy()
-
-
-def field_names(params) -> tuple[str, ...]:
-    return tuple(f.name for f in dataclasses.fields(params))
 
 
 def no_state_size(ny: int) -> int:

@@ -57,10 +57,8 @@ class Layout:
 
     # MCAP channels: topic -> {field: (column name, sub-slice or None)}
     def channels(self) -> dict[str, dict[str, tuple]]:
-        cols = self.columns()
         internals = {}
         k = 0
-        z = cols["z"]
         for name, w in self.states.items():
             internals[name] = ("z", slice(k, k + w))
             k += w
@@ -71,7 +69,6 @@ class Layout:
                 continue
             internals[name] = ("sig", slice(k, k + w))
             k += w
-        del z
         tracking = {"y": ("y", None), "e": ("e", None), "e_dot": ("e_dot", None)}
         if "band" in self.signals:  # a law without a band logs no ρ or margin (their columns stay NaN)
             tracking.update(rho=("rho", None), margin=("margin", None))

@@ -59,7 +59,7 @@ from el_harness.sim.scenario import Scenario
 from el_harness.sim import bundles
 from el_harness.sim.bundles import Controller, Dynamics, Sample, TrueOut, Truth
 from el_harness.sim.bundles import Work as WorkBundle
-from el_harness.sim.views import borrow, borrow_all, head, row
+from el_harness.sim.views import borrow, head, row
 
 FIELD_KEYS = ("mass_scale",)
 """Variant keys a batch gives each simulation as model fields (the rest change the model's structure)."""

@@ -43,7 +43,7 @@ from el_harness import signals
 from el_harness.sim import engine_backend as eb
 from el_harness.sim import ode_backend as ob
 from el_harness.log.layout import Layout
-from el_harness.sim.plant import Plant, load_plant, set_integrator
+from el_harness.sim.plant import Plant, load_plant
 from el_harness.errors import InputError
 from el_harness.status import Status
 from el_harness.sim.scenario import Scenario, is_whole_steps
