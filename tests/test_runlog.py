@@ -258,7 +258,7 @@ def test_a_run_that_raises_leaves_a_log_that_says_so(tmp_path, monkeypatch):
     def broken(sc, nominal, true, layout, sink, progress, intr):
         raise RuntimeError("backend\nfailed")
 
-    monkeypatch.setattr(runner, "_run_engine", broken)
+    monkeypatch.setattr(runner, "run_engine", broken)
     sc = scenario.load("arm-computed-torque", duration=0.05)
     with pytest.raises(RuntimeError):
         runner.run(sc, "engine", log_file=tmp_path / "broken.mcap")

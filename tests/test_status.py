@@ -68,7 +68,7 @@ def test_a_law_that_starts_inside_its_band_refuses_a_start_outside_it():
     start = ["logging.enabled=false", "initial.qpos=[0.3, -0.2]"]
     probe = scenario.load("arm-nfctsm", start, 0.01)
     nominal, _ = runner.plants(probe)
-    e0 = max(abs(e) for e in runner._initial_error(probe, nominal))
+    e0 = max(abs(e) for e in runner.initial_error(probe, nominal))
     assert e0 > 0
     inside = scenario.load("arm-nfctsm", [*start, f"controller.rho0={2 * e0}", f"controller.rho_T={e0 / 4}"], 0.01)
     outside = scenario.load("arm-nfctsm", [*start, f"controller.rho0={e0 / 2}", f"controller.rho_T={e0 / 4}"], 0.01)

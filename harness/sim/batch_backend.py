@@ -511,7 +511,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
     ny, nv, nu = sc0.ny, base.model.nv, base.model.nu
     for sc in scenarios:
         runner.check_start(sc, nominal)
-    y0s = [runner._initial_error(sc, nominal) for sc in scenarios]
+    y0s = [runner.initial_error(sc, nominal) for sc in scenarios]
 
     batch = mujoco.batch.Batch(base.model, nsim, nthread, persistent=persistent)
     trues = [base] * nsim
@@ -522,7 +522,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
             if plants.scaled(s):
                 trues[s] = dataclasses.replace(base, params=plants.module.params_from_model(batch.get_model(s)))
     tpars = np.stack([p.params.as_array() for p in trues])
-    true_out = np.array([runner._true_output_differs(sc, nominal, p) for sc, p in zip(scenarios, trues)],
+    true_out = np.array([runner.true_output_differs(sc, nominal, p) for sc, p in zip(scenarios, trues)],
                         dtype=np.uint8)
     qpos, qvel = batch.bind("qpos"), batch.bind("qvel")
     qpos[...] = np.stack([sc.qpos0 for sc in scenarios])
@@ -621,7 +621,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
 
 def _loop(sc0, batch, run, bound, fixed, state, work, layout, sinks, keep_records, intr, errors):
     """Steps the batch block by block; returns each simulation's row blocks and interrupt flags."""
-    n_total = sc0.physics_steps  # the last whole step not past the duration, as runner._run_engine
+    n_total = sc0.physics_steps  # the last whole step not past the duration, as runner.run_engine
     block, _, rows_per_block = runner.engine_block(sc0)
     running = run.running
     nsim = running.shape[0]

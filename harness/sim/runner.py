@@ -161,7 +161,7 @@ def controller_of(sc: Scenario, nominal: Plant) -> bundles.Controller:
 
 def truth_of(sc: Scenario, nominal: Plant, true: Plant) -> bundles.Truth:
     """The simulated plant of a run (``bundles.Truth``)."""
-    return bundles.Truth(true.params.as_array(), actuation(true), _true_output_differs(sc, nominal, true))
+    return bundles.Truth(true.params.as_array(), actuation(true), true_output_differs(sc, nominal, true))
 
 
 def forces_of(sc: Scenario) -> bundles.Forces:
@@ -200,7 +200,7 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
     compiled0 = _compiling.total()
     nominal, true = plants(sc, mjcf_xml, nominal_xml)
     layout = layout_for(sc, true)
-    y0 = _initial_error(sc, nominal)
+    y0 = initial_error(sc, nominal)
     check_start(sc, nominal)  # before any step, and before a log claims anything
     sink = None
     if sc.log_enabled:
@@ -212,12 +212,12 @@ def run(sc: Scenario, backend: str = "engine", *, out_dir=None, log_file=None, m
             if backend == "engine":
                 threaded = runlog.ThreadedSink(sink) if sink is not None else None
                 try:
-                    out = _run_engine(sc, nominal, true, layout, threaded, progress, intr)
+                    out = run_engine(sc, nominal, true, layout, threaded, progress, intr)
                 finally:
                     if threaded is not None:
                         threaded.join()
             else:
-                out = _run_ode(sc, nominal, true, layout, backend, sink, progress, intr)
+                out = run_ode(sc, nominal, true, layout, backend, sink, progress, intr)
     except BaseException as exc:
         if sink is not None:
             sink.abort(exc)
@@ -280,7 +280,9 @@ def horizon_note(sc: Scenario) -> str:
             f"({n} step{'' if n == 1 else 's'})")
 
 
-def _initial_error(sc: Scenario, plant: Plant) -> list:
+def initial_error(sc: Scenario, plant: Plant) -> list:
+    """e(0) = y(q0) − y_d(0) (ny,) through ``plant``'s output map (the run's ``initial_error``
+    metric; the batch computes it per simulation the same way)."""
     ny = sc.ny
     y, yd_, f, binv = np.empty(ny), np.empty(ny), np.empty(ny), np.empty((plant.model.nu, ny))
     plant.module.output_kernel(plant.params.as_array(), sc.qpos0, sc.qvel0, y, yd_, f, binv)
@@ -363,7 +365,14 @@ def engine_stop(sc: Scenario, code: int, t: float, warnings, error: str = "") ->
     return Status.DIVERGED, f"{eb.STATUS_TEXT[code]} at t = {t:.6g} s"
 
 
-def _run_engine(sc, nominal, true, layout, sink, progress, intr):
+def run_engine(sc: Scenario, nominal: Plant, true: Plant, layout: Layout, sink, progress, intr) -> BackendResult:
+    """The engine backend for one run (``run`` calls it; tests and fault campaigns replace it).
+
+    Args:
+      nominal, true: the controller's and the simulated plant (``plants``).
+      sink: where each block's log rows go (``runlog.ThreadedSink``) or None.
+      progress: called with the fraction simulated, or None; intr: the run's ``Interrupt``.
+    """
     model = true.model
     data = mujoco.MjData(model)
     data.qpos[:] = sc.qpos0
@@ -412,9 +421,10 @@ def _run_engine(sc, nominal, true, layout, sink, progress, intr):
     return BackendResult(status, message, step * h, step, records, per, glob, state)
 
 
-def _true_output_differs(sc, nominal, true) -> bool:
+def true_output_differs(sc: Scenario, nominal: Plant, true: Plant) -> bool:
     """Whether the measured output can differ from the true one (sensor noise, or the output
-    map of the simulated plant differs from the controller's: e.g. a changed ramp angle)."""
+    map of the simulated plant differs from the controller's: e.g. a changed ramp angle); the
+    compiled loops then evaluate the true output apart (``bundles.Truth``)."""
     if sc.noise.shape[0]:
         return True
     probe = np.array([0.3, -0.2])
@@ -426,7 +436,10 @@ def _true_output_differs(sc, nominal, true) -> bool:
     return not np.array_equal(outs[0], outs[1])
 
 
-def _run_ode(sc, nominal, true, layout, backend, sink, progress, intr):
+def run_ode(sc: Scenario, nominal: Plant, true: Plant, layout: Layout, backend: str, sink, progress,
+            intr) -> BackendResult:
+    """The ``engine-ode`` or ``analytic`` backend (``backend``) for one run; arguments as
+    ``run_engine``'s (``sink``: a ``runlog.RunLog`` or None)."""
     model = true.model
     data = mujoco.MjData(model)
     ny, nv, nu = sc.ny, model.nv, model.nu

@@ -199,11 +199,11 @@ def row_scenarios(workdir: Path, n: int = 2000, seed: int = 0, run_fraction: flo
 
 @contextlib.contextmanager
 def _no_step_probe():
-    """Records every call into the backends' loops (runner._run_engine / _run_ode)."""
+    """Records every call into the backends' loops (runner.run_engine / run_ode)."""
     from el_harness.sim import runner
 
     calls = []
-    real = runner._run_engine, runner._run_ode
+    real = runner.run_engine, runner.run_ode
 
     def engine(*a, **k):
         calls.append("engine")
@@ -213,11 +213,11 @@ def _no_step_probe():
         calls.append("ode")
         return real[1](*a, **k)
 
-    runner._run_engine, runner._run_ode = engine, ode
+    runner.run_engine, runner.run_ode = engine, ode
     try:
         yield calls
     finally:
-        runner._run_engine, runner._run_ode = real
+        runner.run_engine, runner.run_ode = real
 
 
 def _cli(argv: list[str]) -> tuple[int, str]:
