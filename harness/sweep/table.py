@@ -70,6 +70,8 @@ from pathlib import Path
 
 from el_harness import safeout
 from el_harness.errors import InputError
+from el_harness.inputs import short
+from el_harness.status import Status
 
 MANIFEST = "sweep.json"
 SUPERSEDED = "superseded.jsonl"
@@ -81,7 +83,6 @@ FILES = (MANIFEST, RESULTS_JSONL, RESULTS_CSV, SUPERSEDED)
 FOLDERS = ("logs", "plots")
 MANIFEST_FORMAT = 1
 FIXED_COLUMNS = ("index", "key", "status", "message", "t_end", "steps", "wall_time_share", "batch_size", "log")
-STATUSES = ("completed", "diverged", "boundary", "interrupted", "error")
 
 
 def flatten_metrics(metrics: dict, collect) -> dict:
@@ -196,8 +197,8 @@ def _row_problem(row, table: bool) -> str | None:
         if not ok(row[name]):
             return f"{name} must be {want}, got {_short(row[name])}"
     if table:
-        if row.get("status") not in STATUSES:
-            return f"status must be one of {', '.join(STATUSES)}, got {_short(row.get('status'))}"
+        if row.get("status") not in tuple(Status):
+            return f"status must be one of {', '.join(Status)}, got {_short(row.get('status'))}"
         if not (row.get("log") is None or isinstance(row["log"], str)):
             return f"log must be a path or null, got {_short(row['log'])}"
         if not isinstance(row.get("final", True), bool):
@@ -206,8 +207,8 @@ def _row_problem(row, table: bool) -> str | None:
 
 
 def _short(v) -> str:
-    text = json.dumps(v, default=repr)
-    return text if len(text) <= 40 else text[:37] + "..."
+    """A row's value in a damage message: as the table's JSON holds it, cut short."""
+    return short(v, 40, lambda x: json.dumps(x, default=repr))
 
 
 _PARTIAL_TOKEN = re.compile(r"[-+.\w]+$")
