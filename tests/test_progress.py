@@ -41,8 +41,9 @@ def test_nothing_for_a_short_command_on_a_terminal():
 
 
 def test_a_piped_run_prints_progress_lines(tmp_path, monkeypatch):
-    """A run longer than the interval, piped: lines on stderr while it runs (interval shortened)."""
-    code = ("import sys; from el_harness import progress; progress.INTERVAL_S = 0.2; "
+    """A run longer than the interval, piped: lines on stderr while it runs (interval shortened to
+    0.01 s, so that any run of this machine spans several)."""
+    code = ("import sys; from el_harness import progress; progress.INTERVAL_S = 0.01; "
             "from el_harness.cli import main; sys.exit(main(sys.argv[1:]))")
     proc = subprocess.run([sys.executable, "-c", code, "run", "arm-computed-torque", "--duration", "2",
                            "--backend", "analytic", "--set", "logging.enabled=false"],
@@ -50,4 +51,5 @@ def test_a_piped_run_prints_progress_lines(tmp_path, monkeypatch):
     assert proc.returncode == 0, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("harness: arm-computed-torque on analytic: ")]
     assert lines, proc.stderr
-    assert "of 2 s simulated" in lines[-1]
+    # Lines from before the run's first update (loading, compiling) carry no detail yet.
+    assert any("of 2 s simulated" in ln for ln in lines), lines

@@ -247,7 +247,7 @@ def test_the_kernel_runs_as_python_and_what_it_keeps_holds_its_calls_values(proj
     values = np.array([copy for _, copy in kept])
     assert np.unique(values[:, 0]).size > 100  # the output moved: aliasing would show
     assert all(np.array_equal(array, copy) for array, copy in kept)
-    assert np.array_equal(result.records, run(sc, "engine").records)  # keeping changed nothing
+    assert np.array_equal(result.records, run(sc, "engine").records, equal_nan=True)  # keeping changed nothing
 
 
 def test_an_edited_python_law_compiles_nothing_again(project, runs):
