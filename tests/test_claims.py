@@ -3,7 +3,6 @@
 import copy
 
 import numpy as np
-
 import pytest
 
 from el_harness.reproduce import claims

@@ -4,7 +4,15 @@ One command runs every part on the ``analytic`` and ``engine-ode`` backends and 
 ``engine`` backend at the control period each registered scenario holds, logs every run to
 MCAP, measures the largest stable control period per controller and scenario, runs the
 engine-accuracy study, redraws the paper's figures from the logs and writes ``report.md``
-and a self-contained ``report.html`` with the claims table (``harness/reproduce/claims.py``).
+and ``report.html`` with the claims table (``harness/reproduce/claims.py``): each claim's
+verdict, the quantity that decides it and, for a claim that did not hold everywhere, its
+condition maps (``harness/reproduce/maps.py``).
+
+Two phases in one process pool: first the runs above, the period bisections and the accuracy
+study; then, from the verdicts, the map runs of every claim that did not hold or held only
+under a condition (engine: every cell, batched; ``analytic``: the corners and the paper's
+point), together with the paper figures and the backend agreement, which need only the first
+phase's logs. A map run whose resolved scenario equals a first-phase run's is not run again.
 
 Runs (nominal and disturbed case each; the scenario files state every choice):
 
@@ -15,13 +23,14 @@ Runs (nominal and disturbed case each; the scenario files state every choice):
 - deviations: ``arm-nfctsm`` with ``variant = "as_printed"`` against the corrected law.
 
 ``--quick``: 2 s horizons, T_f ∈ {0.5, 1}, solver rtol 1e-5 / atol 1e-7, control-period
-bisection on a 0.5 s horizon (stated in the report).
+bisection on a 0.5 s horizon, 3 × 3 maps (stated in the report).
 """
 
 from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -31,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from el_harness.reproduce import claims
+from el_harness.reproduce import claims, maps
 from el_harness import signals
 
 BACKENDS = ("analytic", "engine-ode", "engine")
@@ -40,6 +49,10 @@ FULL = {"duration": 10.0, "tf": (0.5, 1, 2, 3), "rtol": None, "atol": None, "per
 QUICK = {"duration": 2.0, "tf": (0.5, 1), "rtol": 1e-5, "atol": 1e-7, "period_horizon": 0.5}
 PERIOD_SCENARIOS = ("arm-nfctsm", "arm-funnel-blr2018", "arm-funnel-bir2021", "car-nfctsm", "car-funnel-blr2018")
 PERIOD_HIGH = 1e-2
+MAP_BACKENDS = ("engine", "analytic")
+"""Every map cell runs on the engine; the continuous-time reference runs the corners and the paper's point."""
+PHASE1_SHARE = 0.7
+"""Part of the progress bar the first phase fills (the second's size is known only after the verdicts)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,22 +92,35 @@ def plan(quick: bool) -> list[RunSpec]:
 ALIASES = {"p2-nfctsm": "p1-tf1", "dev-corrected": "p1-tf1"}
 
 
-def _derived(result, sc) -> dict:
-    """Metrics the claims need beyond the runner's: ξ1 monotone, min law margin, ρ_T, status."""
+def derived_metrics(result, sc) -> dict:
+    """Metrics the claims and their deciding quantities need beyond the runner's, from the rows
+    the run logs (``result.records``, the 1 kHz log): the law's margin, energies from
+    ``claims.TRANSIENT`` on (and of that, before T_f), the largest |u| from then on, the band
+    usage max |e_i|/ρ, ξ1 monotone and its smallest step; and the status, ρ_T, T_f."""
     cols = result.layout.columns()
-    out = {"status": result.status, "rho_T": float(sc.law_params.rho_T)}
-    lm = result.records[:, cols["law_margin"]]
+    rec = result.records
+    tf = float(getattr(sc.law_params, "Tf", math.nan))
+    out = {"status": result.status, "rho_T": float(sc.law_params.rho_T), "Tf": tf}
+    lm = rec[:, cols["law_margin"]]
     out["law_min_margin"] = float(np.nanmin(lm)) if lm.size else float("nan")
-    t = result.records[:, 0]
-    u = result.records[:, cols["u"]]
+    t = rec[:, 0]
+    u = rec[:, cols["u"]]
     late = t >= claims.TRANSIENT
     dt = np.diff(t, append=t[-1] if t.size else 0.0)
-    out["control_energy_late"] = float(np.sum((u[late] ** 2).sum(axis=1) * dt[late])) if t.size else float("nan")
+    power = (u ** 2).sum(axis=1) * dt
+    out["control_energy_late"] = float(np.sum(power[late])) if t.size else float("nan")
+    out["energy_late_before_tf"] = float(np.sum(power[late & (t < tf)])) if t.size else float("nan")
+    out["u_max_late"] = float(np.abs(u[late]).max()) if late.any() else float("nan")
+    e = np.abs(rec[:, cols["e"]]).max(axis=1) if t.size else np.zeros(0)
+    rho = rec[:, cols["rho"]][:, 0] if t.size else np.zeros(0)
+    usage = e / rho
+    out["band_usage"] = float(np.nanmax(usage)) if np.isfinite(usage).any() else float("nan")
     names = sc.law.state_names(sc.ny)
-    if "xi" in names and len(result.records):
-        xi1 = result.records[:, cols["z"]][:, 0]
+    if "xi" in names and len(rec):
+        xi1 = rec[:, cols["z"]][:, 0]
         out["xi_monotone"] = bool(np.all(np.diff(xi1) >= 0))
         out["xi_min_after_start"] = float(xi1[1:].min()) if xi1.size > 1 else float("nan")
+        out["xi_min_step"] = float(np.diff(xi1).min()) if xi1.size > 1 else float("nan")
     return out
 
 
@@ -105,13 +131,168 @@ def _run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
     try:
         sc = scenario.load(spec.scenario, list(spec.overrides), duration)
         r = runner.run(sc, spec.backend, out_dir=out_dir)
-        metrics = {**r.metrics, **_derived(r, sc)}
+        metrics = {**r.metrics, **derived_metrics(r, sc)}
         return {"spec": dataclasses.asdict(spec), "status": r.status, "message": r.message, "t_end": r.t_end,
                 "metrics": metrics, "log": r.log, "final_state": r.final_state, "error": None,
                 "wall": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001 - a run that could not be made is reported, not fatal here
         return {"spec": dataclasses.asdict(spec), "status": "error", "message": f"{type(exc).__name__}: {exc}",
                 "metrics": None, "log": None, "error": str(exc), "wall": time.perf_counter() - t0}
+
+
+@dataclasses.dataclass(frozen=True)
+class MapItem:
+    """A map run to make (plain data: it crosses process boundaries)."""
+
+    key: str
+    """Log file stem and result key: scenario, backend and a hash of the resolved scenario."""
+    backend: str
+    scenario: str
+    overrides: tuple
+    horizon: float
+
+
+def _map_row(item: MapItem, r, sc, t0: float) -> dict:
+    return {"key": item.key, "status": r.status, "message": r.message, "metrics": {**r.metrics, **derived_metrics(r, sc)},
+            "log": r.log, "error": None, "wall": time.perf_counter() - t0}
+
+
+def _map_error(item: MapItem, exc: Exception, t0: float) -> dict:
+    return {"key": item.key, "status": "error", "message": f"{type(exc).__name__}: {exc}", "metrics": None,
+            "log": None, "error": str(exc), "wall": time.perf_counter() - t0}
+
+
+def _map_engine_job(items: list[MapItem], log_dir: str) -> list[dict]:
+    """Engine map runs of one compiled model, stepped together (``batch_backend.run_batch``);
+    one by one when the batch cannot be made, so that each run reports its own error."""
+    from el_harness.sim import batch_backend, runner, scenario
+
+    t0 = time.perf_counter()
+    rows, ready = [], []
+    for item in items:
+        try:
+            ready.append((item, scenario.load(item.scenario, list(item.overrides), item.horizon)))
+        except Exception as exc:  # noqa: BLE001 - becomes the run's error row
+            rows.append(_map_error(item, exc, t0))
+    logs = [Path(log_dir) / f"{item.key}.mcap" for item, _ in ready]
+    try:
+        results = batch_backend.run_batch([sc for _, sc in ready], log_files=logs, keep_records=True)
+    except Exception:  # noqa: BLE001
+        results = None
+    if results is not None:
+        # the batch's wall time, shared: each row carries its share
+        share = (time.perf_counter() - t0) / max(1, len(ready))
+        return rows + [{**_map_row(item, r, sc, t0), "wall": share} for (item, sc), r in zip(ready, results)]
+    for (item, sc), log in zip(ready, logs):
+        t1 = time.perf_counter()
+        try:
+            rows.append(_map_row(item, runner.run(sc, "engine", log_file=log), sc, t1))
+        except Exception as exc:  # noqa: BLE001
+            rows.append(_map_error(item, exc, t1))
+    return rows
+
+
+def _map_analytic_job(item: MapItem, log_dir: str) -> list[dict]:
+    from el_harness.sim import runner, scenario
+
+    t0 = time.perf_counter()
+    try:
+        sc = scenario.load(item.scenario, list(item.overrides), item.horizon)
+        return [_map_row(item, runner.run(sc, item.backend, log_file=Path(log_dir) / f"{item.key}.mcap"), sc, t0)]
+    except Exception as exc:  # noqa: BLE001
+        return [_map_error(item, exc, t0)]
+
+
+def _figure_job(data: dict, out_dir: str, index: int) -> dict:
+    from el_harness.reproduce import report
+
+    return report.draw_figure(data, Path(out_dir), index)
+
+
+def _config_key(backend: str, name: str, overrides, duration: float) -> str:
+    """A run's identity: its backend and its resolved scenario (every default filled in)."""
+    from el_harness.sim import scenario
+
+    sc = scenario.load(name, list(overrides), duration)
+    return backend + ":" + json.dumps(sc.config, sort_keys=True, default=repr)
+
+
+def tolerance_overrides(cfg: dict) -> tuple:
+    if cfg["rtol"] is None:
+        return ()
+    return (f"simulation.rtol={cfg['rtol']}", f"simulation.atol={cfg['atol']}")
+
+
+class MapPlan:
+    """The map runs of the claims in ``todo``: which to make, and where each cell finds its run.
+
+    Cells on the engine read every cell, on the reference the corners and the paper's point
+    (``maps.ConditionMap.reference_cells``). Runs are identified by backend and resolved scenario,
+    so runs shared by cells or maps are made once and a first-phase run with the same identity
+    (``--quick``: the nominal runs at the paper's point) is used as it is.
+    """
+
+    def __init__(self, todo: list, quick: bool, cfg: dict, first_phase: list[dict]):
+        extra = tolerance_overrides(cfg)
+        self.quick = quick
+        self.first = {}
+        for r in first_phase:
+            s = r["spec"]
+            if r["metrics"] is not None and s["backend"] in MAP_BACKENDS and s["case"] == "nominal":
+                self.first[_config_key(s["backend"], s["scenario"], s["overrides"], cfg["duration"])] = r
+        self.where: dict = {}   # (backend, MapRun, horizon) -> identity
+        items: dict = {}
+        for claim in todo:
+            cmap = claim.condition_map
+            h = cmap.horizon_of(quick)
+            for backend in MAP_BACKENDS:
+                cells = cmap.cells(quick) if backend == "engine" else cmap.reference_cells(quick)
+                for run in (run for c in cells for run in c.runs.values()):
+                    if (backend, run, h) in self.where:
+                        continue
+                    over = tuple(run.overrides) + extra
+                    ident = _config_key(backend, run.scenario, over, h)
+                    self.where[(backend, run, h)] = ident
+                    if ident not in self.first and ident not in items:
+                        digest = hashlib.sha256(ident.encode()).hexdigest()[:10]
+                        items[ident] = MapItem(f"{run.scenario}-{backend}-{digest}", backend, run.scenario, over, h)
+        self.items = items
+        self.results: dict = {}
+
+    def jobs(self, workers: int) -> list[tuple]:
+        """(function, args, cost) per job, largest first: engine runs of one model and horizon
+        in up to ``workers`` batches, reference runs one per job."""
+        groups: dict = {}
+        for item in self.items.values():
+            if item.backend == "engine":
+                groups.setdefault((item.scenario, item.horizon), []).append(item)
+        jobs = []
+        for (name, h), members in groups.items():
+            n = max(1, min(workers, len(members) // 4))
+            for k in range(n):
+                part = members[k * len(members) // n:(k + 1) * len(members) // n]
+                jobs.append((_map_engine_job, part, len(part) * h))
+        # a stiff reference run costs about what a few engine runs of its horizon do
+        jobs += [(_map_analytic_job, item, 3 * item.horizon) for item in self.items.values() if item.backend != "engine"]
+        return sorted(jobs, key=lambda j: -j[2])
+
+    def add(self, rows: list[dict]) -> None:
+        by_key = {item.key: ident for ident, item in self.items.items()}
+        for r in rows:
+            self.results[by_key[r["key"]]] = r
+
+    def lookup(self, backend: str, horizon: float):
+        def find(run):
+            ident = self.where.get((backend, run, horizon))
+            if ident is None:
+                return None
+            return self.first.get(ident) or self.results.get(ident)
+
+        return find
+
+    @property
+    def reused(self) -> int:
+        return len(set(self.where.values()) & set(self.first))
 
 
 def _period_job(name: str, horizon: float) -> dict:
@@ -157,11 +338,13 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     out_dir = Path(out_dir)
     logs = out_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
+    map_logs = logs / "maps"
     cfg = QUICK if quick else FULL
     specs = plan(quick)
     workers = workers or min(2, os.cpu_count() or 1)
     t0 = time.perf_counter()
     results, periods_out, acc = [], [], None
+    figure_rows, agreement_rows, map_plan, map_wall = [], None, None, 0.0
     with ProcessPoolExecutor(max_workers=workers, initializer=signals.stop_workers_on_signal) as pool, \
             _stopping_on_interrupt(pool):
         futs = {}
@@ -172,8 +355,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
         for s in order:
             futs[pool.submit(_run_job, s, cfg["duration"], str(logs))] = ("run", s)
         futs[pool.submit(_accuracy_job)] = ("accuracy", None)
-        done = 0
-        for fut in as_completed(futs):
+        for done, fut in enumerate(as_completed(futs), 1):
             kind, what = futs[fut]
             res = fut.result()
             if kind == "run":
@@ -182,22 +364,68 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
                 periods_out.append(res)
             else:
                 acc = res
-            done += 1
             if progress:
-                progress(done / len(futs))
-    wall = time.perf_counter() - t0
+                progress(PHASE1_SHARE * done / len(futs))
+
+        # Phase 2: the maps of the claims that did not hold everywhere, the paper figures and
+        # the agreement table (these two need only the logs of phase 1).
+        verdicts = evaluate_claims(results, cfg["tf"])
+        todo = [v.claim for v in verdicts if v.verdict in (claims.FAILED, claims.CONDITIONAL)
+                and v.claim.condition_map is not None]
+        map_plan = MapPlan(todo, quick, cfg, results)
+        map_logs.mkdir(exist_ok=True)
+        futs = {}
+        for fn, arg, _ in map_plan.jobs(workers):
+            futs[pool.submit(fn, arg, str(map_logs))] = "map"
+        futs[pool.submit(agreement, results)] = "agreement"
+        slim = {"runs": [{"spec": r["spec"], "log": r["log"]} for r in results], "config": {"tf": list(cfg["tf"])}}
+        from el_harness.reproduce import report
+
+        for k in range(len(report.FIGURES)):
+            futs[pool.submit(_figure_job, slim, str(out_dir), k)] = "figure"
+        for done, fut in enumerate(as_completed(futs), 1):
+            kind = futs[fut]
+            res = fut.result()
+            if kind == "map":
+                map_plan.add(res)
+                map_wall += sum(r["wall"] for r in res)
+            elif kind == "agreement":
+                agreement_rows = res
+            else:
+                figure_rows.append(res)
+            if progress:
+                progress(PHASE1_SHARE + (1 - PHASE1_SHARE) * done / len(futs))
     data = {"quick": quick, "config": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()},
-            "wall_time": wall, "workers": workers, "runs": sorted(results, key=_run_sort),
+            "workers": workers, "runs": sorted(results, key=_run_sort),
             "periods": sorted(periods_out, key=lambda r: PERIOD_SCENARIOS.index(r["scenario"])),
             "accuracy": acc}
-    data["verdicts"] = [_verdict_json(v) for v in evaluate_claims(data["runs"], cfg["tf"])]
-    data["agreement"] = agreement(data["runs"])
-    from el_harness.reproduce import report
-
-    data["figures"] = report.figures(data, out_dir)
+    data["verdicts"] = [_verdict_json(v) for v in verdicts]
+    data["agreement"] = agreement_rows
+    data["figures"] = sorted(figure_rows, key=lambda f: [x[0] for x in report.FIGURES].index(f["file"]))
+    data["maps"] = [map_json(c, quick, map_plan) for c in todo]
+    data["map_runs"] = {"made": len(map_plan.items), "reused": map_plan.reused, "worker_seconds": map_wall,
+                        "failed": sorted(r["key"] + ": " + r["message"] for r in map_plan.results.values()
+                                         if r["status"] == "error")}
+    data["map_figures"] = report.map_figures(data, out_dir)
+    data["wall_time"] = time.perf_counter() - t0
     (out_dir / "report.json").write_text(json.dumps(data, indent=2, default=_json_default))
     report.write(data, out_dir)
     return data
+
+
+def map_json(claim, quick: bool, mp: MapPlan) -> dict:
+    """A claim's condition map, evaluated: axes, grids per backend, the generated sentences."""
+    cmap = claim.condition_map
+    h = cmap.horizon_of(quick)
+    grids = maps.evaluate(claim, cmap, quick, {b: mp.lookup(b, h) for b in MAP_BACKENDS})
+
+    def axis(a):
+        return {"key": a.key, "label": a.label, "values": list(a.values(quick)), "paper": list(a.paper),
+                "unit": a.unit, "log": a.log, "note": a.note}
+
+    return {"claim": claim.id, "x": axis(cmap.x), "y": axis(cmap.y), "why": cmap.why, "horizon": h,
+            "grids": grids, "sentences": {b: maps.describe(cmap, g, quick) for b, g in grids.items()},
+            "paper_cells": [[c.ix, c.iy] for c in cmap.cells(quick) if c.paper]}
 
 
 def _run_sort(r):
@@ -226,9 +454,12 @@ def evaluate_claims(runs: list[dict], tf_values) -> list:
 
 
 def _verdict_json(v) -> dict:
+    d = v.claim.deciding
     return {"id": v.claim.id, "part": v.claim.part, "text": v.claim.text, "metric": v.claim.metric,
             "rule": v.claim.rule, "verdict": v.verdict, "reason": v.reason,
-            "outcomes": {f"{c}/{b}": {"holds": o[0], "values": o[1]} for (c, b), o in v.outcomes.items()}}
+            "outcomes": {f"{c}/{b}": {"holds": o[0], "values": o[1]} for (c, b), o in v.outcomes.items()},
+            "deciding": {"name": d.name if d else None, "why": d.why if d else None,
+                         "values": {f"{c}/{b}": {"value": q[0], "text": q[1]} for (c, b), q in v.deciding.items()}}}
 
 
 def agreement(runs: list[dict]) -> list[dict]:

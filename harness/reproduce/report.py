@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import datetime
 import functools
 import html
@@ -81,52 +80,120 @@ def _keys(group: str, tf_values) -> list[tuple[str, str]]:
 
 
 def figures(data: dict, out_dir: Path) -> list[dict]:
-    """Draws every figure from the runs' logs; returns [{file, figure, part, caption}]."""
+    """Draws every paper figure from the runs' logs; returns [{file, figure, part, caption}]."""
+    return [draw_figure(data, out_dir, k) for k in range(len(FIGURES))]
+
+
+LEGEND_COLUMNS = 4
+
+
+def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
+    """Draws ``FIGURES[index]`` from the logs of ``data["runs"]`` (each ``spec`` and ``log``)."""
     by = _runs_by(data)
     tf_values = data["config"]["tf"]
-    out = []
-    for fname, fig_id, part, group, what, idx, ylabel in FIGURES:
-        fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
-        for ax, case in zip(axes, ("nominal", "disturbed")):
-            for k, (key, label) in enumerate(_keys(group, tf_values)):
-                color = COLORS[k % len(COLORS)]
-                for backend, lw, ls in (("analytic", 1.3, "-"), ("engine", 0.9, ":")):
-                    s = _series(by, key, case, backend, what, idx)
-                    if s is not None:
-                        y = np.maximum(np.abs(s[1]), E_FLOOR) if what == "e" else s[1]
-                        ax.plot(s[0], y, color=color, lw=lw, ls=ls, label=f"{label} ({backend})")
-                if what == "e":
-                    band = _series(by, key, case, "analytic", "rho", 0)
-                    funnel = _series(by, key, case, "analytic", "psi", 0)
-                    if funnel is not None:
-                        ax.plot(funnel[0], funnel[1], color=color, lw=0.8, ls="-.",
-                                label=f"ψ(t) of {label.split(' =')[0]}")
-                    elif band is not None and (group == "tf" or k == 0):
-                        ax.plot(band[0], band[1], color=color if group == "tf" else "k", lw=0.8, ls="--",
-                                label="ρ(t)" if group != "tf" else f"ρ(t), T_f = {label.split('= ')[1]}")
+    fname, fig_id, part, group, what, idx, ylabel = FIGURES[index]
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
+    for ax, case in zip(axes, ("nominal", "disturbed")):
+        for k, (key, label) in enumerate(_keys(group, tf_values)):
+            color = COLORS[k % len(COLORS)]
+            for backend, lw, ls in (("analytic", 1.3, "-"), ("engine", 0.9, ":")):
+                s = _series(by, key, case, backend, what, idx)
+                if s is not None:
+                    y = np.maximum(np.abs(s[1]), E_FLOOR) if what == "e" else s[1]
+                    ax.plot(s[0], y, color=color, lw=lw, ls=ls, label=f"{label} ({backend})")
             if what == "e":
-                ax.set_yscale("log")
-            elif what == "u":
-                ax.set_yscale("symlog", linthresh=U_LINTHRESH)
-            ax.set_title(f"{fig_id} ({part}), {case}")
-            ax.set_xlabel("t [s]")
-            ax.grid(alpha=0.3)
-        axes[0].set_ylabel(ylabel)
-        handles, labels = axes[0].get_legend_handles_labels()
-        if handles:
-            fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), fontsize=7,
-                       bbox_to_anchor=(0.5, -0.02))
-        fig.tight_layout(rect=(0, 0.12 if len(labels) > 4 else 0.08, 1, 1))
-        path = out_dir / fname
-        fig.savefig(path, dpi=100)
+                band = _series(by, key, case, "analytic", "rho", 0)
+                funnel = _series(by, key, case, "analytic", "psi", 0)
+                if funnel is not None:
+                    ax.plot(funnel[0], funnel[1], color=color, lw=0.8, ls="-.",
+                            label=f"ψ(t) of {label.split(' =')[0]}")
+                elif band is not None and (group == "tf" or k == 0):
+                    ax.plot(band[0], band[1], color=color if group == "tf" else "k", lw=0.8, ls="--",
+                            label="ρ(t)" if group != "tf" else f"ρ(t), T_f = {label.split('= ')[1]}")
+        if what == "e":
+            ax.set_yscale("log")
+        elif what == "u":
+            ax.set_yscale("symlog", linthresh=U_LINTHRESH)
+        ax.set_title(f"{fig_id} ({part}), {case}")
+        ax.set_xlabel("t [s]")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(ylabel)
+    handles, labels = axes[0].get_legend_handles_labels()
+    rows = math.ceil(len(labels) / LEGEND_COLUMNS)
+    if handles:
+        fig.legend(handles, labels, loc="lower center", ncol=min(LEGEND_COLUMNS, len(labels)), fontsize=7,
+                   bbox_to_anchor=(0.5, 0.0))
+    # Fixed margins (the x label, then the legend's rows), not tight_layout: it measured every
+    # tick label of every axis twice and took half of the drawing time.
+    height = fig.get_figheight()
+    fig.subplots_adjust(left=0.075, right=0.99, top=0.91, wspace=0.05, bottom=(0.55 + 0.17 * rows) / height)
+    path = out_dir / fname
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    scale = {"e": f"|e| on a log axis (zeros at {E_FLOOR:g}) with the band ρ(t) and funnels ψ(t)",
+             "u": f"symmetric-log axis, linear within ±{U_LINTHRESH:g}"}.get(what, "linear axis")
+    return {"file": fname, "figure": fig_id, "part": part,
+            "caption": f"{fig_id} ({part}): {ylabel}; solid: analytic (continuous-time reference), "
+                       f"dotted: MuJoCo engine; {scale}. Logged at 1 kHz: the sub-millisecond start "
+                       f"spike of the NFCTSM input shows in peak |u|, not in the curve."}
+
+
+STATE_COLORS = {"held": "#7fc97f", "did not hold": "#f0777a", "stopped": "#bdbdbd", None: "#ffffff"}
+MAP_BACKEND_TITLES = {"engine": "engine (MuJoCo, sampled controller): every cell",
+                      "analytic": "continuous-time reference: corners and the paper's point"}
+
+
+def map_file(claim_id: str) -> str:
+    return f"map_{claim_id}.png"
+
+
+def map_figures(data: dict, out_dir: Path) -> list[dict]:
+    """One figure per condition map: a verdict grid per backend, the paper's cells framed, each
+    judged cell labelled with the claim's deciding quantity."""
+    from matplotlib.patches import Patch, Rectangle
+
+    out = []
+    for m in data["maps"]:
+        xs, ys = m["x"]["values"], m["y"]["values"]
+        fig, axes = plt.subplots(1, len(m["grids"]), figsize=(4.2 * len(m["grids"]), 1.3 + 0.5 * len(ys)),
+                                 squeeze=False)
+        for ax, (backend, grid) in zip(axes[0], m["grids"].items()):
+            for iy, row in enumerate(grid):
+                for ix, cell in enumerate(row):
+                    state = cell["state"] if cell else None
+                    ax.add_patch(Rectangle((ix - 0.5, iy - 0.5), 1, 1, facecolor=STATE_COLORS[state],
+                                           edgecolor="#888888", lw=0.5, hatch="//" if state is None else None))
+                    if cell and cell["deciding"] is not None and state in ("held", "did not hold"):
+                        ax.text(ix, iy, f"{cell['deciding']:.2g}", ha="center", va="center", fontsize=7)
+                    elif state == "stopped":
+                        ax.text(ix, iy, "stopped", ha="center", va="center", fontsize=6)
+            for ix, iy in m["paper_cells"]:
+                ax.add_patch(Rectangle((ix - 0.5, iy - 0.5), 1, 1, fill=False, edgecolor="k", lw=2.2))
+            ax.set_xlim(-0.5, len(xs) - 0.5)
+            ax.set_ylim(-0.5, len(ys) - 0.5)
+            ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=7)
+            ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys], fontsize=7)
+            ax.set_xlabel(_axis_label(m["x"]), fontsize=8)
+            ax.set_ylabel(_axis_label(m["y"]), fontsize=8)
+            ax.set_title(MAP_BACKEND_TITLES.get(backend, backend), fontsize=8)
+        fig.suptitle(f"{m['claim']}: where the claim held (nominal, {m['horizon']:g} s runs); "
+                     f"framed: the paper's point; numbers: the deciding quantity", fontsize=8)
+        fig.legend([Patch(facecolor=STATE_COLORS[k], edgecolor="#888888", hatch="//" if k is None else None)
+                    for k in ("held", "did not hold", "stopped", None)],
+                   ["held", "did not hold", "run stopped, not judged", "not run"], loc="lower center", ncol=4,
+                   fontsize=7, bbox_to_anchor=(0.5, 0.0))
+        height = fig.get_figheight()
+        fig.subplots_adjust(left=0.1, right=0.98, top=1 - 0.45 / height, bottom=0.8 / height, wspace=0.3)
+        fname = map_file(m["claim"])
+        fig.savefig(out_dir / fname, dpi=100)
         plt.close(fig)
-        scale = {"e": f"|e| on a log axis (zeros at {E_FLOOR:g}) with the band ρ(t) and funnels ψ(t)",
-                 "u": f"symmetric-log axis, linear within ±{U_LINTHRESH:g}"}.get(what, "linear axis")
-        out.append({"file": fname, "figure": fig_id, "part": part,
-                    "caption": f"{fig_id} ({part}): {ylabel}; solid: analytic (continuous-time reference), "
-                               f"dotted: MuJoCo engine; {scale}. Logged at 1 kHz: the sub-millisecond start "
-                               f"spike of the NFCTSM input shows in peak |u|, not in the curve."})
+        out.append({"file": fname, "claim": m["claim"]})
     return out
+
+
+def _axis_label(a: dict) -> str:
+    unit = f" [{a['unit']}]" if a["unit"] else ""
+    return f"{a['label']}{unit}" + (" (log grid)" if a["log"] else "")
 
 
 # ---------------------------------------------------------------- report text
@@ -193,6 +260,64 @@ def _table(header, rows) -> list[str]:
     return out
 
 
+def _details(summary: str, body: str) -> str:
+    """A mark with its values on demand (HTML ``<details>``, which Markdown passes through)."""
+    return f"<details><summary>{summary}</summary>{html.escape(str(body), quote=False)}</details>"
+
+
+def _deciding_cell(v: dict) -> str:
+    d = v.get("deciding") or {}
+    vals = d.get("values") or {}
+    if not vals:
+        return "—"
+    first = vals.get("nominal/analytic") or next(iter(vals.values()))
+    rest = "; ".join(f"{k}: {q['text']}" for k, q in vals.items())
+    return _details(first["text"], rest)
+
+
+def _why(data: dict) -> list[str]:
+    """Per claim: the deciding quantity, and for a claim that did not hold everywhere its maps."""
+    maps_by = {m["claim"]: m for m in data.get("maps", [])}
+    figs = {f["claim"]: f["file"] for f in data.get("map_figures", [])}
+    info = data.get("map_runs") or {}
+    lines = ["## Why each claim held or not", "",
+             "For every claim, the quantity that decides it (registered with the claim), per condition. For every "
+             "claim that did not hold or held only under a condition, its condition map: the claim's own rule "
+             "applied cell by cell, nominal case, over two choices the paper leaves open or states without "
+             "reason; the engine runs every cell (batched), the continuous-time reference the corners and the "
+             "paper's point. Map runs use the horizon stated with each map, shorter than the claims' runs "
+             f"({data['config']['duration']:g} s) where it still covers T_f and the claim's window.", ""]
+    if info:
+        lines += [f"Map runs: {info['made']} made ({info['worker_seconds']:.0f} s of worker time), {info['reused']} "
+                  f"taken from the runs above (same resolved scenario)."
+                  + (f" Could not be made: {'; '.join(info['failed'])}." if info.get("failed") else ""), ""]
+    for v in data["verdicts"]:
+        d = v.get("deciding") or {}
+        lines += [f"### {v['id']}: {v['verdict']}", ""]
+        if d.get("name"):
+            lines += [f"Deciding quantity: {d['name']}. Why: {d['why']}.", ""]
+            lines += [f"- {k}: {q['text']}" for k, q in d["values"].items()] + [""]
+        m = maps_by.get(v["id"])
+        if m is None:
+            if v["verdict"] != "held":
+                lines += ["No condition map: its runs were not measured.", ""]
+            continue
+        x, y = m["x"], m["y"]
+        lines += [f"Condition map: {_axis_label(x)} ∈ {{{_values(x)}}} × {_axis_label(y)} ∈ {{{_values(y)}}}, "
+                  f"{m['horizon']:g} s runs. {m['why']}"
+                  + "".join(f" {a['label']}: {a['note']}." for a in (x, y) if a["note"]), ""]
+        for backend, sentence in m["sentences"].items():
+            lines += [f"- {'Engine' if backend == 'engine' else 'Continuous-time reference'}: the claim {sentence}"]
+        lines += [""]
+        if v["id"] in figs:
+            lines += [f"![condition map of {v['id']}]({figs[v['id']]})", ""]
+    return lines
+
+
+def _values(axis: dict) -> str:
+    return ", ".join(f"{v:g}" for v in axis["values"])
+
+
 def markdown(data: dict) -> str:
     mode = "quick (--quick)" if data["quick"] else "full"
     cfg = data["config"]
@@ -206,22 +331,31 @@ def markdown(data: dict) -> str:
     if data["quick"]:
         lines += ["**Quick mode**: shorter horizon, fewer T_f, solver tolerances "
                   f"rtol {cfg['rtol']:g} / atol {cfg['atol']:g}, control-period bisection on a "
-                  f"{cfg['period_horizon']:g} s horizon. Verdicts on a 2 s horizon are not the paper's 10 s ones.", ""]
+                  f"{cfg['period_horizon']:g} s horizon, 3 × 3 condition maps. Verdicts on a 2 s horizon are not the paper's "
+                  "10 s ones.", ""]
     errors = [r for r in data["runs"] if r["status"] == "error"]
     if errors:
         lines += ["**Runs that could not be made:**", ""] + [f"- {r['spec']['key']} {r['spec']['case']} "
                                                              f"{r['spec']['backend']}: {r['message']}" for r in errors] + [""]
 
     lines += ["## Claims", "",
-              "Each claim's metric, rule and conditions are fixed in `harness/reproduce/claims.py` before any run; the "
-              "verdict is computed from the measured metrics below (analytic = continuous-time reference, "
-              "engine = MuJoCo with the sampled controller).", ""]
+              "Each claim's metric, rule, conditions, deciding quantity and condition map are fixed in "
+              "`harness/reproduce/claims.py` before any run; the verdict is computed from the measured metrics below "
+              "(analytic = continuous-time reference, engine = MuJoCo with the sampled controller). ✔ / ✘: the rule "
+              "held / did not hold in that condition (open a mark for the values).", ""]
+    conds = [("nominal", "analytic"), ("nominal", "engine"), ("disturbed", "analytic"), ("disturbed", "engine")]
     rows = []
     for v in data["verdicts"]:
-        meas = "<br>".join(f"{k}: {'✔' if o['holds'] else ('✘' if o['holds'] is False else '?')} {o['values']}"
-                           for k, o in v["outcomes"].items())
-        rows.append([v["id"], v["text"], f"{v['metric']}; rule: {v['rule']}", meas, f"**{v['verdict']}**", v["reason"]])
-    lines += _table(["claim", "paper says", "metric and rule", "measured", "verdict", "reason"], rows) + [""]
+        marks = []
+        for c, b in conds:
+            o = v["outcomes"].get(f"{c}/{b}", {"holds": None, "values": "not run"})
+            mark = "✔" if o["holds"] else ("✘" if o["holds"] is False else "?")
+            marks.append(_details(mark, o["values"]))
+        rows.append([v["id"], v["text"], f"{v['metric']}; rule: {v['rule']}", *marks, f"**{v['verdict']}**",
+                     _deciding_cell(v)])
+    lines += _table(["claim", "paper says", "metric and rule", *(f"{c}, {b}" for c, b in conds), "verdict",
+                     "deciding quantity (nominal, analytic)"], rows) + [""]
+    lines += _why(data)
 
     lines += ["## Parameters", "", "Stated by the paper:", ""]
     lines += _table(["parameter", "paper", "here"], PAPER_STATED) + ["", "Left open by the paper, chosen here "
@@ -301,54 +435,23 @@ def markdown(data: dict) -> str:
 def write(data: dict, out_dir: Path) -> None:
     md = markdown(data)
     (out_dir / "report.md").write_text(md)
-    (out_dir / "report.html").write_text(_html(md, out_dir))
+    (out_dir / "report.html").write_text(to_html(md))
 
 
-def _html(md: str, out_dir: Path) -> str:
-    """A self-contained HTML rendering of the report's markdown subset (figures embedded)."""
-    body = []
-    in_table = False
-    for line in md.splitlines():
-        if line.startswith("|"):
-            cells = [c.strip() for c in line.strip("|").split(" | ")]
-            if set(line.replace("|", "").strip()) <= {"-"}:
-                continue
-            if not in_table:
-                body.append("<table>")
-                in_table = True
-                body.append("<tr>" + "".join(f"<th>{_inline(c)}</th>" for c in cells) + "</tr>")
-            else:
-                body.append("<tr>" + "".join(f"<td>{_inline(c)}</td>" for c in cells) + "</tr>")
-            continue
-        if in_table:
-            body.append("</table>")
-            in_table = False
-        if line.startswith("# "):
-            body.append(f"<h1>{_inline(line[2:])}</h1>")
-        elif line.startswith("## "):
-            body.append(f"<h2>{_inline(line[3:])}</h2>")
-        elif line.startswith("!["):
-            name = line[line.index("(") + 1:line.rindex(")")]
-            img = base64.b64encode((out_dir / name).read_bytes()).decode()
-            body.append(f'<img alt="{html.escape(name)}" src="data:image/png;base64,{img}">')
-        elif line.startswith("- "):
-            body.append(f"<li>{_inline(line[2:])}</li>")
-        elif line.strip():
-            body.append(f"<p>{_inline(line)}</p>")
-    if in_table:
-        body.append("</table>")
-    style = ("body{font-family:sans-serif;max-width:1200px;margin:auto;font-size:14px}"
-             "table{border-collapse:collapse;margin:8px 0}td,th{border:1px solid #ccc;padding:3px 6px;"
-             "vertical-align:top;font-size:12px}th{background:#eee}img{max-width:100%}")
+STYLE = ("body{font-family:sans-serif;max-width:1400px;margin:auto;font-size:14px;padding:0 12px}"
+         "table{border-collapse:collapse;margin:8px 0}td,th{border:1px solid #ccc;padding:3px 6px;"
+         "vertical-align:top;font-size:12px}th{background:#eee}img{max-width:100%}"
+         "details summary{cursor:pointer}details[open] summary{font-weight:bold}")
+
+
+def to_html(md: str) -> str:
+    """The report's Markdown as an HTML page; figures stay files beside it, referenced relatively.
+
+    ``markdown-it-py`` (CommonMark with GitHub's tables): what GitHub shows for report.md and
+    what the browser shows for report.html come from the same grammar, escapes included.
+    """
+    from markdown_it import MarkdownIt
+
+    body = MarkdownIt("commonmark", {"html": True}).enable("table").render(md)
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>Reproduction report</title>"
-            f"<style>{style}</style></head><body>{''.join(body)}</body></html>\n")
-
-
-def _inline(text: str) -> str:
-    import re
-
-    t = html.escape(text).replace("&lt;br&gt;", "<br>")
-    t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
-    t = re.sub(r"`(.+?)`", r"<code>\1</code>", t)
-    t = re.sub(r"(?<!\w)\*(.+?)\*(?!\w)", r"<i>\1</i>", t)
-    return t
+            f"<style>{STYLE}</style></head><body>{body}</body></html>\n")
