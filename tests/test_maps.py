@@ -199,14 +199,15 @@ def _tiny(claim_id):
 
 @pytest.fixture(scope="module")
 def tiny_map(tmp_path_factory):
-    """P2-energy-late's map, 2 × 2, both backends, run in this process (no pool)."""
+    """P2-energy-late's map, 2 × 2, both backends, run in this process (no pool); the engine's
+    runs batched, the path ``harness reproduce`` leaves off by default (``plan.BATCH_MAP_RUNS``)."""
     from el_harness.reproduce import plan
 
     claim = _tiny("P2-energy-late")
     cfg = {**plan.QUICK, "duration": 0.1}
     mp = plan.MapPlan([claim], True, cfg, [])
     log_dir = tmp_path_factory.mktemp("maps")
-    for fn, arg, _ in mp.jobs(2):
+    for fn, arg, _ in mp.jobs(2, batched=True):
         mp.add(fn(arg, str(log_dir)))
     return claim, mp, plan.map_json(claim, True, mp)
 

@@ -19,7 +19,7 @@ RAW = [
     (re.compile(r"\*\*|__"), "bold markers shown as text"),
     (re.compile(r"`"), "a code backtick shown as text"),
     (re.compile(r"!?\[[^\]]*\]\([^)]*\)"), "a Markdown link or image shown as text"),
-    (re.compile(r"^\s*\|.*\|\s*$|\|\s*-{3,}\s*\|", re.M), "a Markdown table row shown as text"),
+    (re.compile(r"^\s*\| .* \| .* \|\s*$|\|\s*-{3,}\s*\|", re.M), "a Markdown table row shown as text"),
     (re.compile(r"</?[a-zA-Z][a-zA-Z0-9]*(\s[^<>]*)?/?>"), "an HTML tag shown as text"),
     (re.compile(r"&(lt|gt|amp|quot|#\d+);"), "an entity escaped twice"),
 ]
@@ -99,3 +99,11 @@ def test_the_check_finds_what_a_reader_would_trip_on(tmp_path):
                  "not referenced relatively"):
         assert any(what in p for p in problems), what
     assert sum("not referenced relatively" in p for p in problems) == 2
+
+
+def test_table_headers_with_bars_stay_tables(tmp_path):
+    """A header such as "max |e|" once split into extra columns and left the whole table raw."""
+    md = "\n".join(report._table(["run", "max |e|", "peak |u|"], [["a", "1, 2", "|e_i|"]]))
+    page = report.to_html(md)
+    assert not html_problems(page, tmp_path)
+    assert page.count("<th>") == 3 and page.count("<td>") == 3

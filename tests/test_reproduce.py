@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from conftest import run_cli
+from test_report import html_problems
 from el_harness.reproduce import claims, plan as reproduce
 from el_harness.log import read_summary
 
@@ -50,17 +51,46 @@ def test_every_figure_and_the_report(quick):
     for section in ("## Claims", "## Parameters", "## Runs", "## Largest stable control period",
                     "## Engine accuracy", "## Analytic against engine", "## Deviations"):
         assert section in md
-    assert "data:image/png;base64," in html and "<table>" in html
-    assert html.count("<img") == len(data["figures"])
+    assert "<table>" in html
+    assert html.count("<img") == len(data["figures"]) + len(data["map_figures"])
+    problems = html_problems(html, out)
+    assert not problems, problems
 
 
 def test_claims_table_is_filled_from_measurements(quick):
-    _, data = quick
+    out, data = quick
     ids = [v["id"] for v in data["verdicts"]]
     assert ids == [c.id for c in claims.CLAIMS]
+    md = (out / "report.md").read_text()
     for v in data["verdicts"]:
         assert v["verdict"] in ("held", "did not hold", "held only under a stated condition")
         assert all(o["holds"] is not None for o in v["outcomes"].values())
+        # its deciding quantity, in every condition, beside the verdict and in the why section
+        assert set(v["deciding"]["values"]) == set(v["outcomes"])
+        row = next(line for line in md.splitlines() if line.startswith(f"| {v['id']} |"))
+        assert row.count("<details><summary>") == 5  # four conditions and the deciding quantity
+        assert f"### {v['id']}: {v['verdict']}" in md
+
+
+def test_every_claim_not_held_has_its_maps_and_sentences(quick):
+    out, data = quick
+    maps_by = {m["claim"]: m for m in data["maps"]}
+    md = (out / "report.md").read_text()
+    not_held = [v["id"] for v in data["verdicts"] if v["verdict"] != "held"]
+    assert set(maps_by) == set(not_held)
+    for cid in not_held:
+        m = maps_by[cid]
+        assert len(m["x"]["values"]) >= 3 and len(m["y"]["values"]) >= 3  # --quick: at least 3 x 3
+        assert {"engine", "analytic"} == set(m["grids"])
+        engine = [c for row in m["grids"]["engine"] for c in row]
+        assert all(c["state"] is not None for c in engine)  # the engine runs every cell
+        ref = m["grids"]["analytic"]
+        for ix, iy in [(0, 0), (-1, 0), (0, -1), (-1, -1)] + [tuple(p) for p in m["paper_cells"]]:
+            assert ref[iy][ix]["state"] is not None, (cid, ix, iy)  # corners and the paper's point
+        for sentence in m["sentences"].values():
+            assert f"the claim {sentence}" in md
+        assert (out / f"map_{cid}.png").stat().st_size > 5000
+    assert data["map_runs"]["failed"] == []
 
 
 def test_periods_and_agreement(quick):

@@ -10,8 +10,7 @@ condition maps (``harness/reproduce/maps.py``).
 
 Two phases in one process pool: first the runs above, the period bisections and the accuracy
 study; then, from the verdicts, the map runs of every claim that did not hold or held only
-under a condition (engine: every cell, batched; ``analytic``: the corners and the paper's
-point), together with the paper figures and the backend agreement, which need only the first
+under a condition (engine: every cell; ``analytic``: the corners and the paper's point), together with the paper figures and the backend agreement, which need only the first
 phase's logs. A map run whose resolved scenario equals a first-phase run's is not run again.
 
 Runs (nominal and disturbed case each; the scenario files state every choice):
@@ -30,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -51,6 +51,10 @@ PERIOD_SCENARIOS = ("arm-nfctsm", "arm-funnel-blr2018", "arm-funnel-bir2021", "c
 PERIOD_HIGH = 1e-2
 MAP_BACKENDS = ("engine", "analytic")
 """Every map cell runs on the engine; the continuous-time reference runs the corners and the paper's point."""
+BATCH_MAP_RUNS = False
+"""Engine map runs stepped together (``batch_backend.run_batch``) or one by one (``runner.run``).
+Same results bit for bit; one by one measured 2.0-2.2x faster per simulation step for the
+maps' NFCTSM runs on the arm and the car here (``bench/map_engine_bench.py``)."""
 PHASE1_SHARE = 0.7
 """Part of the progress bar the first phase fills (the second's size is known only after the verdicts)."""
 
@@ -162,9 +166,10 @@ def _map_error(item: MapItem, exc: Exception, t0: float) -> dict:
             "log": None, "error": str(exc), "wall": time.perf_counter() - t0}
 
 
-def _map_engine_job(items: list[MapItem], log_dir: str) -> list[dict]:
-    """Engine map runs of one compiled model, stepped together (``batch_backend.run_batch``);
-    one by one when the batch cannot be made, so that each run reports its own error."""
+def _map_engine_job(items: list[MapItem], log_dir: str, batched: bool = BATCH_MAP_RUNS) -> list[dict]:
+    """Engine map runs of one compiled model: stepped together (``batch_backend.run_batch``) when
+    ``batched``, else, and when the batch cannot be made, one by one, each run reporting its
+    own error."""
     from el_harness.sim import batch_backend, runner, scenario
 
     t0 = time.perf_counter()
@@ -175,10 +180,12 @@ def _map_engine_job(items: list[MapItem], log_dir: str) -> list[dict]:
         except Exception as exc:  # noqa: BLE001 - becomes the run's error row
             rows.append(_map_error(item, exc, t0))
     logs = [Path(log_dir) / f"{item.key}.mcap" for item, _ in ready]
-    try:
-        results = batch_backend.run_batch([sc for _, sc in ready], log_files=logs, keep_records=True)
-    except Exception:  # noqa: BLE001
-        results = None
+    results = None
+    if batched and len(ready) > 1:
+        try:
+            results = batch_backend.run_batch([sc for _, sc in ready], log_files=logs, keep_records=True)
+        except Exception:  # noqa: BLE001
+            pass
     if results is not None:
         # the batch's wall time, shared: each row carries its share
         share = (time.perf_counter() - t0) / max(1, len(ready))
@@ -214,7 +221,18 @@ def _config_key(backend: str, name: str, overrides, duration: float) -> str:
     from el_harness.sim import scenario
 
     sc = scenario.load(name, list(overrides), duration)
-    return backend + ":" + json.dumps(sc.config, sort_keys=True, default=repr)
+    return backend + ":" + json.dumps(_numbers_as_floats(sc.config), sort_keys=True, default=repr)
+
+
+def _numbers_as_floats(v):
+    """``--set controller.Tf=1`` keeps an int where a map writes 1.0: the same run."""
+    if isinstance(v, dict):
+        return {k: _numbers_as_floats(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_numbers_as_floats(x) for x in v]
+    if isinstance(v, int) and not isinstance(v, bool):
+        return float(v)
+    return v
 
 
 def tolerance_overrides(cfg: dict) -> tuple:
@@ -259,19 +277,20 @@ class MapPlan:
         self.items = items
         self.results: dict = {}
 
-    def jobs(self, workers: int) -> list[tuple]:
-        """(function, args, cost) per job, largest first: engine runs of one model and horizon
-        in up to ``workers`` batches, reference runs one per job."""
+    def jobs(self, workers: int, batched: bool = BATCH_MAP_RUNS) -> list[tuple]:
+        """(function, args, cost) per job, largest first: batched, the engine runs of one model
+        and horizon in up to ``workers`` batches; else, like the reference runs, one per job."""
         groups: dict = {}
         for item in self.items.values():
             if item.backend == "engine":
-                groups.setdefault((item.scenario, item.horizon), []).append(item)
+                groups.setdefault((item.scenario, item.horizon) if batched else item.key, []).append(item)
         jobs = []
-        for (name, h), members in groups.items():
+        for members in groups.values():
             n = max(1, min(workers, len(members) // 4))
             for k in range(n):
                 part = members[k * len(members) // n:(k + 1) * len(members) // n]
-                jobs.append((_map_engine_job, part, len(part) * h))
+                jobs.append((functools.partial(_map_engine_job, batched=batched), part,
+                             len(part) * part[0].horizon))
         # a stiff reference run costs about what a few engine runs of its horizon do
         jobs += [(_map_analytic_job, item, 3 * item.horizon) for item in self.items.values() if item.backend != "engine"]
         return sorted(jobs, key=lambda j: -j[2])
@@ -367,22 +386,23 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
             if progress:
                 progress(PHASE1_SHARE * done / len(futs))
 
-        # Phase 2: the maps of the claims that did not hold everywhere, the paper figures and
-        # the agreement table (these two need only the logs of phase 1).
+        # Phase 2: the paper figures and the agreement table (they need only the logs of phase 1),
+        # submitted first so the workers draw while this process plans the maps of the claims
+        # that did not hold everywhere.
+        t1 = time.perf_counter()
+        from el_harness.reproduce import report
+
+        futs = {pool.submit(agreement, results): "agreement"}
+        slim = {"runs": [{"spec": r["spec"], "log": r["log"]} for r in results], "config": {"tf": list(cfg["tf"])}}
+        for k in range(len(report.FIGURES)):
+            futs[pool.submit(_figure_job, slim, str(out_dir), k)] = "figure"
         verdicts = evaluate_claims(results, cfg["tf"])
         todo = [v.claim for v in verdicts if v.verdict in (claims.FAILED, claims.CONDITIONAL)
                 and v.claim.condition_map is not None]
         map_plan = MapPlan(todo, quick, cfg, results)
         map_logs.mkdir(exist_ok=True)
-        futs = {}
         for fn, arg, _ in map_plan.jobs(workers):
             futs[pool.submit(fn, arg, str(map_logs))] = "map"
-        futs[pool.submit(agreement, results)] = "agreement"
-        slim = {"runs": [{"spec": r["spec"], "log": r["log"]} for r in results], "config": {"tf": list(cfg["tf"])}}
-        from el_harness.reproduce import report
-
-        for k in range(len(report.FIGURES)):
-            futs[pool.submit(_figure_job, slim, str(out_dir), k)] = "figure"
         for done, fut in enumerate(as_completed(futs), 1):
             kind = futs[fut]
             res = fut.result()
@@ -395,6 +415,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
                 figure_rows.append(res)
             if progress:
                 progress(PHASE1_SHARE + (1 - PHASE1_SHARE) * done / len(futs))
+    t2 = time.perf_counter()
     data = {"quick": quick, "config": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()},
             "workers": workers, "runs": sorted(results, key=_run_sort),
             "periods": sorted(periods_out, key=lambda r: PERIOD_SCENARIOS.index(r["scenario"])),
@@ -408,6 +429,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
                                          if r["status"] == "error")}
     data["map_figures"] = report.map_figures(data, out_dir)
     data["wall_time"] = time.perf_counter() - t0
+    data["phase_walls"] = {"runs": t1 - t0, "maps_figures_agreement": t2 - t1, "report": data["wall_time"] - (t2 - t0)}
     (out_dir / "report.json").write_text(json.dumps(data, indent=2, default=_json_default))
     report.write(data, out_dir)
     return data

@@ -254,9 +254,12 @@ def _fmt(x, nd=3):
 
 
 def _table(header, rows) -> list[str]:
-    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    def cell(c) -> str:
+        return str(c).replace("|", "\\|")  # a bare | would split the cell (headers too: "max |e|")
+
+    out = ["| " + " | ".join(cell(h) for h in header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     for r in rows:
-        out.append("| " + " | ".join(str(c).replace("|", "\\|") for c in r) + " |")
+        out.append("| " + " | ".join(cell(c) for c in r) + " |")
     return out
 
 
@@ -284,8 +287,7 @@ def _why(data: dict) -> list[str]:
              "For every claim, the quantity that decides it (registered with the claim), per condition. For every "
              "claim that did not hold or held only under a condition, its condition map: the claim's own rule "
              "applied cell by cell, nominal case, over two choices the paper leaves open or states without "
-             "reason; the engine runs every cell (batched), the continuous-time reference the corners and the "
-             "paper's point. Map runs use the horizon stated with each map, shorter than the claims' runs "
+             "reason; the engine runs every cell, the continuous-time reference the corners and the paper's point. Map runs use the horizon stated with each map, shorter than the claims' runs "
              f"({data['config']['duration']:g} s) where it still covers T_f and the claim's window.", ""]
     if info:
         lines += [f"Map runs: {info['made']} made ({info['worker_seconds']:.0f} s of worker time), {info['reused']} "
@@ -318,6 +320,14 @@ def _values(axis: dict) -> str:
     return ", ".join(f"{v:g}" for v in axis["values"])
 
 
+def _phases(data: dict) -> str:
+    p = data.get("phase_walls")
+    if not p:
+        return ""
+    return (f" (runs, periods and accuracy {p['runs']:.0f} s; condition maps, figures and agreement "
+            f"{p['maps_figures_agreement']:.0f} s; report {p['report']:.0f} s)")
+
+
 def markdown(data: dict) -> str:
     mode = "quick (--quick)" if data["quick"] else "full"
     cfg = data["config"]
@@ -325,7 +335,7 @@ def markdown(data: dict) -> str:
              "",
              f"Generated {datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} by "
              f"`harness reproduce{' --quick' if data['quick'] else ''}` in {data['wall_time']:.0f} s on "
-             f"{data['workers']} worker process(es). Horizon {cfg['duration']:g} s; Part 1 T_f ∈ "
+             f"{data['workers']} worker process(es){_phases(data)}. Horizon {cfg['duration']:g} s; Part 1 T_f ∈ "
              f"{{{', '.join(f'{t:g}' for t in cfg['tf'])}}} s.",
              ""]
     if data["quick"]:

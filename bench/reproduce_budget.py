@@ -1,0 +1,67 @@
+"""Benchmark: ``harness reproduce`` of this checkout against the previous main, side by side.
+
+Issue #18's budget: the condition maps may add at most 50 % to the full reproduction, and
+``--quick`` must stay within 1.25x of the previous main's. Extracts ``--baseline`` (default
+0844477, main before the maps) with ``git archive``, runs both trees' ``reproduce`` (each tree
+its own sources, through ``ab_bench.BOOT``; the same venv) alternately ``--pairs`` times, after
+one untimed run of each (``--no-warm-up`` skips it) that compiles the tree's kernels, and
+prints both wall times, their medians and the ratio (this checkout / baseline).
+
+    .venv/bin/python bench/reproduce_budget.py [--quick] [--pairs 1] [--baseline REV]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from ab_bench import BOOT, HERE, layout
+
+
+def reproduce(root: Path, quick: bool, out: Path) -> float:
+    cmd = [sys.executable, "-c", BOOT, str(root), layout(root), "-m", "el_harness", "reproduce",
+           *(["--quick"] if quick else []), "--out", str(out)]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, cwd=out.parent, capture_output=True, text=True, timeout=3600)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"{root}: reproduce failed: {proc.stderr.strip().splitlines()[-1:]}")
+    return wall
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--baseline", default="0844477")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--pairs", type=int, default=1)
+    ap.add_argument("--no-warm-up", action="store_true")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmpdir:
+        tmp = Path(tmpdir)
+        base = tmp / "baseline"
+        base.mkdir()
+        archive = subprocess.run(["git", "archive", args.baseline], cwd=HERE, capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(base)], input=archive, check=True)
+        trees = {"this checkout": HERE, f"baseline {args.baseline}": base}
+        if not args.no_warm_up:
+            for root in trees.values():
+                reproduce(root, args.quick, tmp / "warm")
+        walls = {k: [] for k in trees}
+        for i in range(args.pairs):
+            for name, root in (list(trees.items()) if i % 2 == 0 else list(trees.items())[::-1]):
+                walls[name].append(reproduce(root, args.quick, tmp / f"out-{i}-{name.split()[0]}"))
+                print(f"  {name:<22} run {i + 1}: {walls[name][-1]:.1f} s", flush=True)
+        (na, a), (nb, b) = walls.items()
+        print(f"harness reproduce{' --quick' if args.quick else ''}: {args.pairs} pair(s), wall seconds")
+        for name, v in walls.items():
+            print(f"  {name:<22} median {statistics.median(v):.1f} (runs: {', '.join(f'{x:.1f}' for x in v)})")
+        print(f"  ratio {statistics.median(a) / statistics.median(b):.3f} ({na} / {nb})")
+
+
+if __name__ == "__main__":
+    main()
