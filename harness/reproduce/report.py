@@ -85,6 +85,8 @@ def figures(data: dict, out_dir: Path) -> list[dict]:
 
 
 LEGEND_COLUMNS = 4
+PNG = {"compress_level": 1}
+"""zlib level 1, not 6: the 14 figures encode in 2.7 s instead of 4.4 s for 7 % more bytes."""
 
 
 def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
@@ -128,7 +130,7 @@ def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
     height = fig.get_figheight()
     fig.subplots_adjust(left=0.075, right=0.99, top=0.91, wspace=0.05, bottom=(0.55 + 0.17 * rows) / height)
     path = out_dir / fname
-    fig.savefig(path, dpi=100)
+    fig.savefig(path, dpi=100, pil_kwargs=PNG)
     plt.close(fig)
     scale = {"e": f"|e| on a log axis (zeros at {E_FLOOR:g}) with the band ρ(t) and funnels ψ(t)",
              "u": f"symmetric-log axis, linear within ±{U_LINTHRESH:g}"}.get(what, "linear axis")
@@ -185,7 +187,7 @@ def map_figures(data: dict, out_dir: Path) -> list[dict]:
         height = fig.get_figheight()
         fig.subplots_adjust(left=0.1, right=0.98, top=1 - 0.45 / height, bottom=0.8 / height, wspace=0.3)
         fname = map_file(m["claim"])
-        fig.savefig(out_dir / fname, dpi=100)
+        fig.savefig(out_dir / fname, dpi=100, pil_kwargs=PNG)
         plt.close(fig)
         out.append({"file": fname, "claim": m["claim"]})
     return out
