@@ -5,7 +5,9 @@ Issue #18's budget: the condition maps may add at most 50 % to the full reproduc
 0844477, main before the maps) with ``git archive``, runs both trees' ``reproduce`` (each tree
 its own sources, through ``ab_bench.BOOT``; the same venv) alternately ``--pairs`` times, after
 one untimed run of each (``--no-warm-up`` skips it) that compiles the tree's kernels, and
-prints both wall times, their medians and the ratio (this checkout / baseline).
+prints both wall times, their medians and the ratio (this checkout / baseline), and the CPU
+seconds (user + system of the command and its workers) beside them: on a machine shared with
+other work the wall time follows the share of the cores the command gets, the CPU time less so.
 
     .venv/bin/python bench/reproduce_budget.py [--quick] [--pairs 1] [--baseline REV]
 """
@@ -13,6 +15,7 @@ prints both wall times, their medians and the ratio (this checkout / baseline).
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import subprocess
 import sys
@@ -23,15 +26,21 @@ from pathlib import Path
 from ab_bench import BOOT, HERE, layout
 
 
-def reproduce(root: Path, quick: bool, out: Path) -> float:
+def _children_cpu() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def reproduce(root: Path, quick: bool, out: Path) -> tuple[float, float]:
+    """(wall, CPU) seconds of one ``harness reproduce`` of the tree at ``root``."""
     cmd = [sys.executable, "-c", BOOT, str(root), layout(root), "-m", "el_harness", "reproduce",
            *(["--quick"] if quick else []), "--out", str(out)]
-    t0 = time.perf_counter()
+    c0, t0 = _children_cpu(), time.perf_counter()
     proc = subprocess.run(cmd, cwd=out.parent, capture_output=True, text=True, timeout=3600)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if proc.returncode != 0:
         raise SystemExit(f"{root}: reproduce failed: {proc.stderr.strip().splitlines()[-1:]}")
-    return wall
+    return wall, cpu
 
 
 def main():
@@ -51,16 +60,20 @@ def main():
         if not args.no_warm_up:
             for root in trees.values():
                 reproduce(root, args.quick, tmp / "warm")
-        walls = {k: [] for k in trees}
+        walls, cpus = {k: [] for k in trees}, {k: [] for k in trees}
         for i in range(args.pairs):
             for name, root in (list(trees.items()) if i % 2 == 0 else list(trees.items())[::-1]):
-                walls[name].append(reproduce(root, args.quick, tmp / f"out-{i}-{name.split()[0]}"))
-                print(f"  {name:<22} run {i + 1}: {walls[name][-1]:.1f} s", flush=True)
-        (na, a), (nb, b) = walls.items()
-        print(f"harness reproduce{' --quick' if args.quick else ''}: {args.pairs} pair(s), wall seconds")
-        for name, v in walls.items():
-            print(f"  {name:<22} median {statistics.median(v):.1f} (runs: {', '.join(f'{x:.1f}' for x in v)})")
-        print(f"  ratio {statistics.median(a) / statistics.median(b):.3f} ({na} / {nb})")
+                wall, cpu = reproduce(root, args.quick, tmp / f"out-{i}-{name.split()[0]}")
+                walls[name].append(wall)
+                cpus[name].append(cpu)
+                print(f"  {name:<22} run {i + 1}: {wall:.1f} s wall, {cpu:.1f} s CPU", flush=True)
+        print(f"harness reproduce{' --quick' if args.quick else ''}: {args.pairs} pair(s)")
+        for what, table in (("wall", walls), ("CPU", cpus)):
+            (na, a), (nb, b) = table.items()
+            for name, v in table.items():
+                print(f"  {what:<4} {name:<22} median {statistics.median(v):.1f} s "
+                      f"(runs: {', '.join(f'{x:.1f}' for x in v)})")
+            print(f"  {what:<4} ratio {statistics.median(a) / statistics.median(b):.3f} ({na} / {nb})")
 
 
 if __name__ == "__main__":

@@ -275,9 +275,8 @@ XI_STEP = Deciding(
 
 # ---------------------------------------------------------------- condition maps
 
-P1_TF = (0.125, 0.25, 0.5, 1.0, 2.0, 3.0, 4.0)
-"""T_f values the Part 1 maps run [s]; an effort cell compares one with the next (0.125 s only in
-``--quick``, whose 1 s runs cover T_f up to 1 s)."""
+P1_TF = (0.25, 0.5, 1.0, 2.0, 3.0, 4.0)
+"""T_f values the Part 1 maps run [s]; an effort cell compares one with the next."""
 
 
 @functools.lru_cache(maxsize=None)
@@ -341,9 +340,9 @@ def _car_band_cell(rho0, tf):
 
 E0_AXIS = Axis("e0", "|e(0)|/ρ(0)", full=(0.0, 0.225, 0.45, 0.675, 0.9), quick=(0.0, 0.45, 0.9), paper=(0.0,),
                note="both joints start at q_i(0) = |e(0)| while q_d(0) = 0; up to 0.9 ρ(0)")
-TF_PAIR_AXIS = Axis("Tf", "T_f", full=P1_TF[1:-1], quick=P1_TF[:3], paper=(0.5, 1.0, 2.0), unit="s", log=True,
+TF_PAIR_AXIS = Axis("Tf", "T_f", full=P1_TF[:-1], quick=P1_TF[:3], paper=(0.5, 1.0, 2.0), unit="s", log=True,
                     note=f"each cell: that T_f against the next of {', '.join(f'{t:g}' for t in P1_TF)} s")
-TF_AXIS = Axis("Tf", "T_f", full=P1_TF[1:], quick=P1_TF[1:4], paper=(0.5, 1.0, 2.0, 3.0), unit="s", log=True)
+TF_AXIS = Axis("Tf", "T_f", full=P1_TF, quick=P1_TF[:4], paper=(0.5, 1.0, 2.0, 3.0), unit="s", log=True)
 EPS_AXIS = Axis("epsilon", "ε", full=(0.001, 0.002, 0.005, 0.02, 0.1), quick=(0.002, 0.01, 0.1), paper=(0.002,),
                 log=True)
 P1_AXIS = Axis("p1", "p1", full=(0.01, 0.1, 0.5, 2.0, 10.0), quick=(0.01, 0.1, 10.0), paper=(0.1,), log=True)
@@ -351,7 +350,7 @@ PSI_INF_AXIS = Axis("psi_inf", "ψ∞", full=(0.005, 0.01, 0.02, 0.05, 0.1), qui
                     log=True, note="both funnel laws")
 DECAY_AXIS = Axis("decay", "a", full=(0.5, 1.0, 2.0, 4.0, 8.0), quick=(1.0, 2.0, 4.0), paper=(2.0,), unit="1/s",
                   log=True, note="both funnel laws")
-TF2_AXIS = Axis("Tf", "T_f", full=(0.25, 0.5, 1.0, 2.0, 4.0), quick=(0.25, 0.5, 1.0), paper=(1.0,), unit="s",
+TF2_AXIS = Axis("Tf", "T_f", full=(0.25, 0.5, 1.0, 2.0, 4.0), quick=(0.5, 1.0, 2.0), paper=(1.0,), unit="s",
                 log=True, note="the NFCTSM run's")
 CAR_RHO0_AXIS = Axis("rho0", "ρ0", full=(1.2, 1.5, 1.99, 3.0, 5.0), quick=(1.2, 1.99, 5.0), paper=(1.99,),
                      note="ρ(0) = ρ0 + ρ_T must exceed |e(0)| = 1")
@@ -360,11 +359,12 @@ CAR_PSI_INF_AXIS = Axis("psi_inf", "ψ∞", full=(0.01, 0.02, 0.05, 0.1, 0.2), q
 CAR_DECAY_AXIS = Axis("decay", "a", full=(0.5, 1.0, 2.0, 4.0, 8.0), quick=(1.0, 2.0, 4.0), paper=(2.0,),
                       unit="1/s", log=True)
 
-P1_HORIZON = (4.5, 1.0)
+P1_HORIZON = (4.5, 2.0)
 """Part 1 map runs [s] (full, quick): past the largest T_f of the grid (4 s), in ``--quick`` up to
-it (1 s): the quick budget (1.25x the reproduction before the maps) pays for no more."""
-SHORT_HORIZON = (2.0, 1.0)
-"""Maps at T_f = 1 s [s]: T_f, the 50 ms window and a second of steady state; ``--quick`` up to T_f."""
+it (2 s), the quick horizon: its nominal runs at the paper's point serve the maps as they are."""
+SHORT_HORIZON = (2.0, 2.0)
+"""Maps at T_f = 1 s [s]: T_f, the 50 ms window and a second of steady state (``--quick``: its horizon,
+whose nominal runs serve the paper's point; 1 s runs measured no cheaper, having none to reuse)."""
 
 P1_EFFORT_WHY = ("The paper starts at e(0) = 0, where the band never binds (the deciding quantity), so T_f has "
                  "nothing to act on; an initial error up to 0.9 ρ(0) makes the band bind early, where T_f shapes "

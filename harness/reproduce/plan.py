@@ -210,10 +210,10 @@ def _map_analytic_job(item: MapItem, log_dir: str) -> list[dict]:
         return [_map_error(item, exc, t0)]
 
 
-def _figure_job(data: dict, out_dir: str, index: int) -> dict:
+def _figure_job(data: dict, out_dir: str, indices: list[int]) -> list[dict]:
     from el_harness.reproduce import report
 
-    return report.draw_figure(data, Path(out_dir), index)
+    return [report.draw_figure(data, Path(out_dir), k) for k in indices]
 
 
 def _config_key(backend: str, name: str, overrides, duration: float) -> str:
@@ -394,8 +394,8 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
 
         futs = {pool.submit(agreement, results): "agreement"}
         slim = {"runs": [{"spec": r["spec"], "log": r["log"]} for r in results], "config": {"tf": list(cfg["tf"])}}
-        for k in range(len(report.FIGURES)):
-            futs[pool.submit(_figure_job, slim, str(out_dir), k)] = "figure"
+        for group in report.figure_groups(workers):
+            futs[pool.submit(_figure_job, slim, str(out_dir), group)] = "figure"
         verdicts = evaluate_claims(results, cfg["tf"])
         todo = [v.claim for v in verdicts if v.verdict in (claims.FAILED, claims.CONDITIONAL)
                 and v.claim.condition_map is not None]
@@ -412,7 +412,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
             elif kind == "agreement":
                 agreement_rows = res
             else:
-                figure_rows.append(res)
+                figure_rows += res
             if progress:
                 progress(PHASE1_SHARE + (1 - PHASE1_SHARE) * done / len(futs))
     t2 = time.perf_counter()

@@ -84,6 +84,15 @@ def figures(data: dict, out_dir: Path) -> list[dict]:
     return [draw_figure(data, out_dir, k) for k in range(len(FIGURES))]
 
 
+def figure_groups(n: int) -> list[list[int]]:
+    """``FIGURES`` indices in up to n jobs, the figures of one part together: a job reads each
+    log it draws from once (``_load`` caches per process), Part 1's (and the deviation's, whose
+    corrected run is Part 1's T_f = 1 s) apart from Parts 2 and 3's."""
+    parts = [[k for k, f in enumerate(FIGURES) if f[2] in ("Part 1", "Deviations")],
+             [k for k, f in enumerate(FIGURES) if f[2] not in ("Part 1", "Deviations")]]
+    return parts if n > 1 else [parts[0] + parts[1]]
+
+
 LEGEND_COLUMNS = 4
 PNG = {"compress_level": 1}
 """zlib level 1, not 6: the 14 figures encode in 2.7 s instead of 4.4 s for 7 % more bytes."""
