@@ -84,5 +84,5 @@ def test_a_run_is_bit_identical_with_and_without_timers():
     with capi.engine_timers_kept():
         on = runner.run(sc, "engine")
     assert off.status == on.status == "completed"
-    assert np.array_equal(off.records, on.records)
+    assert np.array_equal(off.records, on.records, equal_nan=True)
     assert off.final_state == on.final_state

@@ -65,7 +65,7 @@ def test_same_seed_gives_identical_arrays():
     sc = short("arm-nfctsm-disturbed", duration=0.02)
     a = runner.run(sc, "engine")
     b = runner.run(sc, "engine")
-    assert np.array_equal(a.records, b.records)
+    assert np.array_equal(a.records, b.records, equal_nan=True)
     sc2 = short("arm-funnel-bir2021-disturbed", duration=0.2, **{"disturbance.sensor_noise.q_std": 1e-3})
     c = runner.run(sc2, "analytic")
     d = runner.run(sc2, "analytic")

@@ -794,7 +794,7 @@ def row_signals(workdir: Path, trials: int = 3, seed: int = 0) -> dict:
 
 
 @contextlib.contextmanager
-def tiny_tmpfs(path: Path, size: str = "256k"):
+def tiny_tmpfs(path: Path, size: str = "1m"):
     """A ``size`` tmpfs mounted at ``path`` (root only); yields False where mounting is not allowed."""
     path.mkdir(parents=True, exist_ok=True)
     done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(path)],
@@ -807,7 +807,7 @@ def tiny_tmpfs(path: Path, size: str = "256k"):
 
 
 def row_disk_full(workdir: Path) -> dict:
-    """(1) ``harness run`` logging onto a 256 kB tmpfs: one-line LogError (ENOSPC), exit 2, the
+    """(1) ``harness run`` logging onto a 1 MB tmpfs: one-line LogError (ENOSPC), exit 2, the
     .partial stays and recover() gives a bit-exact prefix of the run. (2) The log's file being
     /dev/full: runner.run raises LogError before the first step."""
     from el_harness.sim import runner
@@ -850,7 +850,7 @@ def row_disk_full(workdir: Path) -> dict:
         except LogError as e:
             details["dev_full"] = str(e)
             ok &= "No space left on device" in str(e) and rl._one_line(str(e)) and not calls
-    figure = ((f"256 kB tmpfs: exit {details.get('exit')}, one line '{details.get('stderr', '')[:90]}...', the .partial "
+    figure = ((f"1 MB tmpfs: exit {details.get('exit')}, one line '{details.get('stderr', '')[:90]}...', the .partial "
                f"salvaged to a bit-exact prefix ({details.get('salvaged', {}).get('/state', 0)} /state rows, up to "
                f"t = {details.get('salvaged_t')} s); " if mounted else "tmpfs: SKIPPED (mount not permitted); ")
               + f"log on /dev/full: LogError before any step")
