@@ -156,7 +156,8 @@ def _start_share(m) -> float:
 def _dq_band_margin(get, tfs):
     worst = max(_tf_runs(get, tfs), key=lambda r: r[1]["band_usage"])
     v = 1.0 - worst[1]["band_usage"]
-    return v, f"min (ρ − |e_i|)/ρ = {_fmt(v)} (T_f = {worst[0]:g} s)"
+    # six digits: a margin of 0.99996 printed as 1 would read as an error of exactly zero
+    return v, f"min (ρ − |e_i|)/ρ = {v:.6g} (T_f = {worst[0]:g} s)"
 
 
 def _dq_start_share(get, tfs):
@@ -225,7 +226,7 @@ def _dq_envelope(get, tfs):
 def _dq_car_margins(get, tfs):
     nf = 1.0 - get("p3-nfctsm")["band_usage"]
     blr = get("p3-blr2018")["law_min_margin"]
-    return min(nf, blr), f"NFCTSM min (ρ − |e|)/ρ = {_fmt(nf)}; Berger (5) min gain margin {_fmt(blr)}"
+    return min(nf, blr), f"NFCTSM min (ρ − |e|)/ρ = {nf:.6g}; Berger (5) min gain margin {_fmt(blr)}"
 
 
 def _dq_final_over_band(run, who):
