@@ -365,7 +365,7 @@ P1_HORIZON = (4.5, 2.0)
 it (2 s), the quick horizon: its nominal runs at the paper's point serve the maps as they are."""
 SHORT_HORIZON = (2.0, 2.0)
 """Maps at T_f = 1 s [s]: T_f, the 50 ms window and a second of steady state (``--quick``: its horizon,
-whose nominal runs serve the paper's point; 1 s runs measured no cheaper, having none to reuse)."""
+whose nominal runs serve the paper's point as they are)."""
 
 P1_EFFORT_WHY = ("The paper starts at e(0) = 0, where the band never binds (the deciding quantity), so T_f has "
                  "nothing to act on; an initial error up to 0.9 ρ(0) makes the band bind early, where T_f shapes "
