@@ -823,7 +823,8 @@ def row_disk_full(workdir: Path) -> dict:
         if mounted:
             proc = rl.cli("run", name, "--duration", str(duration), "--out", str(mnt), timeout=300)
             partials = list(mnt.glob("*.partial"))
-            err = proc.stderr.strip()
+            # A loop compiled during the run says so on its own line first (el_harness._compiling).
+            err = "\n".join(ln for ln in proc.stderr.strip().splitlines() if not ln.startswith("harness: compiling "))
             details.update(exit=proc.returncode, stderr=err, partials=[p.name for p in partials],
                            finished=[p.name for p in mnt.glob("*.mcap")])
             ok = (proc.returncode == 2 and len(err.splitlines()) == 1 and "No space left on device" in err
