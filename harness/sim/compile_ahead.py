@@ -10,6 +10,7 @@ each compile on a core of its own.
 from __future__ import annotations
 
 import concurrent.futures
+import dataclasses
 import multiprocessing
 import os
 import time
@@ -43,8 +44,7 @@ def _one(name: str, backend: str) -> tuple[str, str, float, float]:
     _compiling.whole_lines()
     t0, c0 = time.perf_counter(), _compiling.total()
     sc = scenario.load(name, ["logging.enabled=false"])
-    sc = scenario.load(name, ["logging.enabled=false"], duration=sc.control_period)
-    runner.run(sc, backend)
+    runner.run(dataclasses.replace(sc, duration=sc.control_period), backend)
     return name, backend, time.perf_counter() - t0, _compiling.total() - c0
 
 
