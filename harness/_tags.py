@@ -5,8 +5,8 @@ that plant or law (a one-field named tuple of its own class). numba compiles eac
 per pair of tag types, with calls to that pair's kernels: a plug-in costs per step what a
 built-in does, and there is no id that could select another law's physics.
 
-The class name carries a hash of the plug-in's source files, and numba's on-disk cache keys
-a compiled loop on its argument types: an edited plug-in gets a new class, so no loop
+The class name carries a hash of the plant's or law's source files, and numba's on-disk cache
+keys a compiled loop on its argument types: an edited plant or law gets a new class, so no loop
 compiled against its old source is ever loaded (numba itself only watches the file of the
 function it caches, not those of the kernels it inlined). Entries of the cache compiled for
 a class that no longer exists read back as placeholders (``__getattr__``) that match nothing.
@@ -49,7 +49,9 @@ def __getattr__(name: str):
 def sources_sha256(module) -> str:
     """SHA-256 of the source files a plant's or law's kernels may come from
     (``plugins.source_set``: the module's file, or every ``*.py`` of its top-level package);
-    the harness's own modules: all of the harness's sources (``_numba_cache``)."""
+    a built-in's: its module's source closure (``_numba_cache.closure_sha256``: the file and
+    the harness modules it imports), so that an edit of one built-in law or plant makes new
+    tags for it alone."""
     import sys
     from pathlib import Path
 
@@ -61,7 +63,7 @@ def sources_sha256(module) -> str:
     if name.startswith("el_harness."):
         from el_harness import _numba_cache
 
-        return _numba_cache.sources_sha256()  # the harness's own: all of them, hashed once
+        return _numba_cache.closure_sha256(name)
     mod = module if isinstance(module, types.ModuleType) else sys.modules.get(name)
     file = getattr(mod, "__file__", None)
     if file is None:

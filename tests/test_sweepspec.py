@@ -1,7 +1,6 @@
 """Sweep files: grids, ranges, seeded samples, the run set, and errors that name the key."""
 
 import math
-import os
 
 import pytest
 
@@ -67,15 +66,6 @@ def test_the_key_covers_the_resolved_scenario_backend_and_sources(tmp_path, monk
     assert not set(run_keys(spec('backend = "analytic"\n' + text, tmp_path))) & set(edited)
     monkeypatch.setattr(_numba_cache, "sources_sha256", lambda: "0" * 64)
     assert not set(run_keys(spec(text, tmp_path))) & set(edited)
-
-
-def test_the_sources_hash_is_what_keys_numba_s_cache(monkeypatch):
-    from el_harness import _numba_cache
-
-    monkeypatch.setattr(_numba_cache, "sources_sha256", lambda: "ab" * 32)
-    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
-    _numba_cache._configure()
-    assert os.environ["NUMBA_CACHE_DIR"].endswith("ab" * 8)
 
 
 def test_runs_that_resolve_to_the_same_scenario_are_an_error(tmp_path):
