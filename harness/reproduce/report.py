@@ -36,16 +36,32 @@ def _runs_by(data: dict) -> dict:
     return by
 
 
-def _series(by, key, case, backend, what, index):
+def _series(by, key, case, backend, what, index, prefix=""):
+    """(t, values) of a logged quantity; ``prefix`` "min_" or "max_": its extremes over the
+    samples between rows (log format 3; None for an older log)."""
     r = by.get((key, case, backend))
     if r is None or not r["log"]:
         return None
     ch = _load(r["log"])
     topic, field = {"e": ("/tracking", "e"), "u": ("/control", "u"), "xi": ("/internals", "xi"),
                     "rho": ("/tracking", "rho"), "psi": ("/internals", "psi")}[what]
+    field = prefix + field
     if field not in ch[topic]:
         return None
     return ch[topic]["t"], ch[topic][field][:, index]
+
+
+def _envelope(by, key, case, backend, what, index):
+    """(t, low, high): the range of the quantity between logged rows, which a 1 kHz curve
+    misses (the NFCTSM input's sub-millisecond start spike); for |e| from |e| to its peak."""
+    lo, hi = (_series(by, key, case, backend, what, index, p) for p in ("min_", "max_"))
+    if lo is None or hi is None:
+        return None
+    if what == "e":
+        a, b = np.abs(lo[1]), np.abs(hi[1])
+        low = np.where(np.sign(lo[1]) == np.sign(hi[1]), np.minimum(a, b), 0.0)  # 0 where e crossed zero
+        return lo[0], np.maximum(low, E_FLOOR), np.maximum(np.maximum(a, b), E_FLOOR)
+    return lo[0], lo[1], hi[1]
 
 
 FIGURES = [
@@ -112,6 +128,10 @@ def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
                 if s is not None:
                     y = np.maximum(np.abs(s[1]), E_FLOOR) if what == "e" else s[1]
                     ax.plot(s[0], y, color=color, lw=lw, ls=ls, label=f"{label} ({backend})")
+                env = _envelope(by, key, case, backend, what, idx)
+                if env is not None:
+                    ax.fill_between(env[0], env[1], env[2], color=color, alpha=0.18 if backend == "analytic" else 0.1,
+                                    lw=0, step="pre")
             if what == "e":
                 band = _series(by, key, case, "analytic", "rho", 0)
                 funnel = _series(by, key, case, "analytic", "psi", 0)
@@ -145,8 +165,10 @@ def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
              "u": f"symmetric-log axis, linear within ±{U_LINTHRESH:g}"}.get(what, "linear axis")
     return {"file": fname, "figure": fig_id, "part": part,
             "caption": f"{fig_id} ({part}): {ylabel}; solid: analytic (continuous-time reference), "
-                       f"dotted: MuJoCo engine; {scale}. Logged at 1 kHz: the sub-millisecond start "
-                       f"spike of the NFCTSM input shows in peak |u|, not in the curve."}
+                       f"dotted: MuJoCo engine; {scale}. Lines: the 1 kHz log rows; shaded: the range "
+                       f"of the quantity between rows (every engine control tick, every solver step "
+                       f"of the reference), where the sub-millisecond start spike of the NFCTSM input "
+                       f"shows."}
 
 
 STATE_COLORS = {"held": "#7fc97f", "did not hold": "#f0777a", "stopped": "#bdbdbd", None: "#ffffff"}

@@ -1,0 +1,68 @@
+"""The reproduction's paper figures draw what the log holds between its rows: the NFCTSM input's
+start spike, shorter than a log period, shows in the figure (log format 3's extremes)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from el_harness.reproduce import report
+from el_harness.sim import runner, scenario
+
+
+@pytest.fixture(scope="module")
+def spike_log(tmp_path_factory):
+    sc = dataclasses.replace(scenario.load("arm-nfctsm", []), duration=0.05)
+    res = runner.run(sc, "engine", out_dir=tmp_path_factory.mktemp("logs"))
+    return res
+
+
+def _drawn(monkeypatch, tmp_path, res, figure_file):
+    """The matplotlib figure ``draw_figure`` makes for a one-run ``data`` (before it is closed)."""
+    data = {"config": {"tf": [1.0]},
+            "runs": [{"spec": {"key": "p1-tf1", "case": "nominal", "backend": "engine"}, "log": res.log}]}
+    kept = []
+    monkeypatch.setattr(report.plt, "close", kept.append)
+    index = [f[0] for f in report.FIGURES].index(figure_file)
+    report.draw_figure(data, tmp_path, index)
+    return kept[0]
+
+
+def test_the_input_figure_shows_the_start_spike(spike_log, monkeypatch, tmp_path):
+    peak = spike_log.metrics["peak_abs_u"]
+    u = spike_log.column("u")
+    assert np.abs(u).max() < 1e-3 * peak  # the 1 kHz rows miss it: a figure of rows alone would too
+    fig = _drawn(monkeypatch, tmp_path, spike_log, "fig04_part1_u1.png")
+    ax = fig.axes[0]
+    assert ax.collections, "no envelope drawn"
+    top = max(np.nanmax(np.abs(c.get_paths()[0].vertices[:, 1])) for c in ax.collections)
+    assert top == pytest.approx(peak, rel=1e-12)  # every control tick is in some row's window
+    lines_top = max(np.nanmax(np.abs(line.get_ydata())) for line in ax.lines)
+    assert lines_top < 1e-3 * peak
+
+
+def test_the_error_figure_shades_the_peak_error_between_rows(spike_log, monkeypatch, tmp_path):
+    fig = _drawn(monkeypatch, tmp_path, spike_log, "fig02_part1_e1.png")
+    ax = fig.axes[0]
+    assert ax.collections
+    e_peak = np.abs(np.concatenate([spike_log.column("min_e")[:, 0], spike_log.column("max_e")[:, 0]])).max()
+    top = max(np.nanmax(c.get_paths()[0].vertices[:, 1]) for c in ax.collections)
+    assert top == pytest.approx(max(e_peak, report.E_FLOOR), rel=1e-12)
+
+
+def test_a_log_without_extremes_draws_no_envelope(spike_log, monkeypatch, tmp_path):
+    """Logs of format 2 have no min_/max_ fields: the rows only, as before (negative control)."""
+    read = report.read_log
+
+    def without_extremes(path, **kw):
+        log = read(path, **kw)
+        for ch in log.channels.values():
+            for k in [k for k in ch if k.startswith(("min_", "max_"))]:
+                del ch[k]
+        return log
+
+    monkeypatch.setattr(report, "read_log", without_extremes)
+    copy = tmp_path / "copy.mcap"  # a path the figures' log cache has not read
+    copy.write_bytes(open(spike_log.log, "rb").read())
+    fig = _drawn(monkeypatch, tmp_path, dataclasses.replace(spike_log, log=str(copy)), "fig04_part1_u1.png")
+    assert not fig.axes[0].collections
