@@ -35,8 +35,13 @@ def load_root(path: str | os.PathLike) -> mjcf.RootElement:
 
 def compile_root(root: mjcf.RootElement) -> mujoco.MjModel:
     """Compiles a PyMJCF tree into an MjModel (assets included)."""
+    return compile_text(root.to_xml_string(), root.get_assets())
+
+
+def compile_text(xml: str, assets: dict | None = None) -> mujoco.MjModel:
+    """Compiles MJCF text with its assets (``RootElement.get_assets()``) into an MjModel."""
     try:
-        return mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+        return mujoco.MjModel.from_xml_string(xml, assets)
     except Exception as exc:
         raise ModelError(f"MJCF does not compile: {one_line(exc)}") from None
 

@@ -100,3 +100,25 @@ def test_variant_and_overrides_reach_the_compiled_model():
     assert p.params.alpha == pytest.approx(0.3)
     assert "alpha=0.3" in p.source
     assert len(p.xml_sha256) == 64
+
+
+def test_a_repeated_load_is_the_same_plant_and_an_edited_file_is_read_again(tmp_path):
+    """load_plant keeps the parsed and built MJCF text per file content: a second load gives the
+    same text and model, a fresh MjModel; an edit of the file (same path) is parsed again."""
+    import mujoco
+    import numpy as np
+
+    def saved(model):
+        buf = np.zeros(mujoco.mj_sizeModel(model), np.uint8)
+        mujoco.mj_saveModel(model, None, buf)
+        return buf.tobytes()
+
+    path = write(tmp_path, ARM_XML)
+    a = load_plant("two_link_arm", mjcf_path=path, variant={"payload_mass": 0.2}, timestep=5e-6)
+    b = load_plant("two_link_arm", mjcf_path=path, variant={"payload_mass": 0.2}, timestep=5e-6)
+    assert a.xml == b.xml and saved(a.model) == saved(b.model) and a.model is not b.model
+    b.model.opt.timestep = 1.0  # a caller's change stays in its own model
+    assert load_plant("two_link_arm", mjcf_path=path, variant={"payload_mass": 0.2}, timestep=5e-6).model.opt.timestep == 5e-6
+    path.write_text(ARM_XML.replace('damping="0"', 'damping="0.3"', 1))
+    c = load_plant("two_link_arm", mjcf_path=path, variant={"payload_mass": 0.2}, timestep=5e-6)
+    assert c.xml != a.xml and c.params.b1 == pytest.approx(0.3) and a.params.b1 == 0.0

@@ -7,8 +7,11 @@ analytic model and with the analytic parameters read back from the compiled mode
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import hashlib
+import json
+import threading
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -89,9 +92,8 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
         source = str(mjcf_path)
     else:
         source = str(module.XML_PATH)
-    root = variant_root(name, mjcf_path=mjcf_path, variant=variant, timestep=timestep, integrator=integrator)
-    xml = root.to_xml_string()
-    model = base.compile_root(root)
+    xml, assets = _built(name, module, mjcf_path, variant, timestep, integrator)
+    model = base.compile_text(xml, assets)
     # What the harness relies on in any plant (joints, motors), a plug-in's included.
     base.check_common(model, module.NAME, module.JOINTS, module.ACTUATED)
     params = module.params_from_model(model)
@@ -99,6 +101,46 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
         source += " with " + ", ".join(f"{k}={v}" for k, v in sorted(variant.items()))
     return Plant(name=name, module=module, model=model, params=params, xml=xml, source=source,
                  variant=variant)
+
+
+_BUILT: collections.OrderedDict = collections.OrderedDict()
+_BUILT_MAX = 64
+"""MJCF text and assets of recent ``variant_root`` trees, by what determines them (``_built``)."""
+_BUILT_LOCK = threading.Lock()
+
+
+def _built(name: str, module: ModuleType, mjcf_path, variant: dict, timestep, integrator) -> tuple[str, dict]:
+    """(MJCF text, assets) of ``variant_root``'s tree: the file parsed and the variant built once
+    per process for each file content, variant and option overrides (PyMJCF's parse and build
+    are most of a plant's load; compiling the text is a few per cent of it).
+
+    Keyed on the module, the MJCF file's resolved path and a SHA-256 of its bytes (read at every
+    call), so an edited file is parsed again. A file that names other files (``file=``: includes,
+    meshes, textures) is parsed at every call: their contents are not in the key.
+    """
+    path = Path(mjcf_path) if mjcf_path is not None else Path(module.XML_PATH)
+    try:
+        data = path.read_bytes()
+    except OSError:
+        data = None  # variant_root reports it
+    key = None
+    if data is not None and b"file=" not in data:
+        key = (module, str(path.resolve()), hashlib.sha256(data).hexdigest(),
+               json.dumps(variant, sort_keys=True, default=repr), repr(timestep), repr(integrator))
+        with _BUILT_LOCK:
+            hit = _BUILT.get(key)
+            if hit is not None:
+                _BUILT.move_to_end(key)
+                return hit
+    root = variant_root(name, mjcf_path=mjcf_path, variant=variant, timestep=timestep,
+                        integrator=integrator)
+    built = (root.to_xml_string(), root.get_assets())
+    if key is not None:
+        with _BUILT_LOCK:
+            _BUILT[key] = built
+            while len(_BUILT) > _BUILT_MAX:
+                _BUILT.popitem(last=False)
+    return built
 
 
 def variant_root(name: str, *, mjcf_path: str | Path | None = None, variant: dict | None = None,
