@@ -138,10 +138,19 @@ def _run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
         metrics = {**r.metrics, **derived_metrics(r, sc)}
         return {"spec": dataclasses.asdict(spec), "status": r.status, "message": r.message, "t_end": r.t_end,
                 "metrics": metrics, "log": r.log, "final_state": r.final_state, "error": None,
-                "wall": time.perf_counter() - t0}
+                "tracking": _tracking(r), "wall": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001 - a run that could not be made is reported, not fatal here
         return {"spec": dataclasses.asdict(spec), "status": "error", "message": f"{type(exc).__name__}: {exc}",
                 "metrics": None, "log": None, "error": str(exc), "wall": time.perf_counter() - t0}
+
+
+def _tracking(result) -> dict | None:
+    """t and e of the rows the run logged (``result.records`` are the log's rows, the log's
+    /tracking t and e bit for bit): what ``agreement`` compares, without reading the log back."""
+    if not result.log:
+        return None
+    cols = result.layout.columns()
+    return {"t": result.records[:, 0].copy(), "e": result.records[:, cols["e"]].copy()}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -216,12 +225,20 @@ def _figure_job(data: dict, out_dir: str, indices: list[int]) -> list[dict]:
     return [report.draw_figure(data, Path(out_dir), k) for k in indices]
 
 
-def _config_key(backend: str, name: str, overrides, duration: float) -> str:
-    """A run's identity: its backend and its resolved scenario (every default filled in)."""
+def _config_key(backend: str, name: str, overrides, duration: float, memo: dict | None = None) -> str:
+    """A run's identity: its backend and its resolved scenario (every default filled in).
+    ``memo``: resolved scenarios by (name, overrides, duration), for a caller that asks for the
+    same run on several backends or maps (one scenario load each)."""
     from el_harness.sim import scenario
 
-    sc = scenario.load(name, list(overrides), duration)
-    return backend + ":" + json.dumps(_numbers_as_floats(sc.config), sort_keys=True, default=repr)
+    key = (name, tuple(overrides), duration)
+    text = memo.get(key) if memo is not None else None
+    if text is None:
+        sc = scenario.load(name, list(overrides), duration)
+        text = json.dumps(_numbers_as_floats(sc.config), sort_keys=True, default=repr)
+        if memo is not None:
+            memo[key] = text
+    return backend + ":" + text
 
 
 def _numbers_as_floats(v):
@@ -254,10 +271,11 @@ class MapPlan:
         extra = tolerance_overrides(cfg)
         self.quick = quick
         self.first = {}
+        memo: dict = {}
         for r in first_phase:
             s = r["spec"]
             if r["metrics"] is not None and s["backend"] in MAP_BACKENDS and s["case"] == "nominal":
-                self.first[_config_key(s["backend"], s["scenario"], s["overrides"], cfg["duration"])] = r
+                self.first[_config_key(s["backend"], s["scenario"], s["overrides"], cfg["duration"], memo)] = r
         self.where: dict = {}   # (backend, MapRun, horizon) -> identity
         items: dict = {}
         for claim in todo:
@@ -269,7 +287,7 @@ class MapPlan:
                     if (backend, run, h) in self.where:
                         continue
                     over = tuple(run.overrides) + extra
-                    ident = _config_key(backend, run.scenario, over, h)
+                    ident = _config_key(backend, run.scenario, over, h, memo)
                     self.where[(backend, run, h)] = ident
                     if ident not in self.first and ident not in items:
                         digest = hashlib.sha256(ident.encode()).hexdigest()[:10]
@@ -362,8 +380,8 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     specs = plan(quick)
     workers = workers or min(2, os.cpu_count() or 1)
     t0 = time.perf_counter()
-    results, periods_out, acc = [], [], None
-    figure_rows, agreement_rows, map_plan, map_wall = [], None, None, 0.0
+    results, periods_out, acc, tracks = [], [], None, {}
+    figure_rows, map_plan, map_wall = [], None, 0.0
     with ProcessPoolExecutor(max_workers=workers, initializer=signals.stop_workers_on_signal) as pool, \
             _stopping_on_interrupt(pool):
         futs = {}
@@ -378,6 +396,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
             kind, what = futs[fut]
             res = fut.result()
             if kind == "run":
+                tracks[_track_key(res["spec"])] = res.pop("tracking", None)
                 results.append(res)
             elif kind == "period":
                 periods_out.append(res)
@@ -386,16 +405,17 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
             if progress:
                 progress(PHASE1_SHARE * done / len(futs))
 
-        # Phase 2: the paper figures and the agreement table (they need only the logs of phase 1),
-        # submitted first so the workers draw while this process plans the maps of the claims
-        # that did not hold everywhere.
+        # Phase 2: the paper figures (they need only the logs of phase 1), submitted first so the
+        # workers draw while this process makes the agreement table (from the runs' logged e,
+        # returned with them) and plans the maps of the claims that did not hold everywhere.
         t1 = time.perf_counter()
         from el_harness.reproduce import report
 
-        futs = {pool.submit(agreement, results): "agreement"}
+        futs = {}
         slim = {"runs": [{"spec": r["spec"], "log": r["log"]} for r in results], "config": {"tf": list(cfg["tf"])}}
         for group in report.figure_groups(workers):
             futs[pool.submit(_figure_job, slim, str(out_dir), group)] = "figure"
+        agreement_rows = agreement(results, tracks)
         verdicts = evaluate_claims(results, cfg["tf"])
         todo = [v.claim for v in verdicts if v.verdict in (claims.FAILED, claims.CONDITIONAL)
                 and v.claim.condition_map is not None]
@@ -409,8 +429,6 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
             if kind == "map":
                 map_plan.add(res)
                 map_wall += sum(r["wall"] for r in res)
-            elif kind == "agreement":
-                agreement_rows = res
             else:
                 figure_rows += res
             if progress:
@@ -484,9 +502,20 @@ def _verdict_json(v) -> dict:
                          "values": {f"{c}/{b}": {"value": q[0], "text": q[1]} for (c, b), q in v.deciding.items()}}}
 
 
-def agreement(runs: list[dict]) -> list[dict]:
-    """Per (key, case): max |Δe| of engine-ode and engine against analytic, on the log grid."""
+def _track_key(spec: dict) -> tuple:
+    return spec["key"], spec["case"], spec["backend"]
+
+
+def agreement(runs: list[dict], tracks: dict | None = None) -> list[dict]:
+    """Per (key, case): max |Δe| of engine-ode and engine against analytic, on the log grid.
+
+    ``tracks``: (key, case, backend) -> the run's logged t and e (``_tracking``); a run not in
+    it is read from its log."""
     from el_harness.log import read_log
+
+    def tracking(r):
+        got = (tracks or {}).get(_track_key(r["spec"]))
+        return got if got is not None else read_log(r["log"], channels=["/tracking"]).channels["/tracking"]
 
     by = {}
     for r in runs:
@@ -497,12 +526,12 @@ def agreement(runs: list[dict]) -> list[dict]:
     for (key, case), rs in sorted(by.items()):
         if "analytic" not in rs:
             continue
-        ref = read_log(rs["analytic"]["log"], channels=["/tracking"]).channels["/tracking"]
+        ref = tracking(rs["analytic"])
         row = {"key": key, "case": case}
         for b in ("engine-ode", "engine"):
             if b not in rs:
                 continue
-            other = read_log(rs[b]["log"], channels=["/tracking"]).channels["/tracking"]
+            other = tracking(rs[b])
             n = min(len(ref["t"]), len(other["t"]))
             if n == 0:
                 continue
