@@ -54,7 +54,13 @@ MAP_BACKENDS = ("engine", "analytic")
 BATCH_MAP_RUNS = False
 """Engine map runs stepped together (``batch_backend.run_batch``) or one by one (``runner.run``).
 Same results bit for bit; one by one measured 2.0-2.2x faster per simulation step for the
-maps' NFCTSM runs on the arm and the car here (``bench/map_engine_bench.py``)."""
+maps' NFCTSM runs on the arm and the car here (``bench/map_engine_bench.py``). Why: each
+``Batch.step`` call costs ~4-5 µs before any simulation (the Python between the compiled pass
+and MuJoCo, the ids, the thread pool) and ~1.8 µs per simulation (its state row loaded into
+and saved from a shared MjData around mj_step), against ~1.5-1.8 µs per step for
+``run_block``, which calls mj_step from compiled code. A map's batch holds 4-5 runs of a model
+(3.7-4.0 µs per simulation step, bare ``Batch.step`` with timers off, arm, Euler, 5 µs); the
+fixed cost fades only at the sweeps' hundreds (1.8 µs at nsim 256), so no map grid gains."""
 PHASE1_SHARE = 0.7
 """Part of the progress bar the first phase fills (the second's size is known only after the verdicts)."""
 
