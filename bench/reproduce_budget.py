@@ -4,7 +4,9 @@ Issue #18's budget: the condition maps may add at most 50 % to the full reproduc
 ``--quick`` must stay within 1.25x of the previous main's. Extracts ``--baseline`` (default
 0844477, main before the maps) with ``git archive``, runs both trees' ``reproduce`` (each tree
 its own sources, through ``ab_bench.BOOT``; the same venv) alternately ``--pairs`` times, after
-one untimed run of each (``--no-warm-up`` skips it) that compiles the tree's kernels, and
+one untimed run of each (``--no-warm-up`` skips it; then the baseline's first timed run compiles
+every kernel, since numba's cache is keyed on the source files' paths and the baseline is extracted
+into a fresh folder each time) that compiles the tree's kernels, and
 prints both wall times, their medians and the ratio (this checkout / baseline), and the CPU
 seconds (user + system of the command and its workers) beside them: on a machine shared with
 other work the wall time follows the share of the cores the command gets, the CPU time less so.
