@@ -25,9 +25,10 @@ import numpy as np
 from el_harness.log import runlog
 from el_harness.errors import LogError
 from el_harness.inputs import short
-from el_harness.log.reader import SALVAGE_RECORD, SALVAGED_STATUS
+from el_harness.log.reader import SALVAGE_RECORD
 from el_harness.log import read_log, read_summary
 from el_harness.numfmt import num
+from el_harness.status import SALVAGED
 
 CROSS_VERSION_TOLERANCE = 1e-6
 VERSION_KEYS = ("mujoco", "dm_control", "numpy", "scipy", "numba", "python", "platform")
@@ -269,7 +270,7 @@ def verify(path) -> dict:
         cmp.problems.append("no run record: the run did not finish or its end was lost (salvaged?); "
                             "status, t_end, steps and events are unconfirmed")
     else:
-        if run_logged.get("status") == SALVAGED_STATUS:
+        if run_logged.get("status") == SALVAGED:
             cmp.problems.append(f"the log was salvaged with data missing (recorded status "
                                 f"{run_logged.get('recorded_status')!r}); see its salvage record")
         expected = FORMAT_1_RUN_KEYS if fmt == 1 else set(run_new)

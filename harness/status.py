@@ -25,3 +25,10 @@ class Status(enum.StrEnum):
     ERROR = "error"
     """No result: the run raised (bad input, a law that raised); a sweep row or run record only."""
 
+
+
+SALVAGED = "salvaged"
+"""Not an outcome of a run: the status :func:`el_harness.log.recover` writes into a surviving
+run record whose data are not all there (the recorded outcome moves to ``recorded_status``).
+A plain string, not a ``Status``: a salvaged log is never a run's result, and
+``Status(SALVAGED)`` raises."""

@@ -35,6 +35,7 @@ from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkInde
 
 from el_harness.errors import InputError, LogError
 from el_harness.inputs import short
+from el_harness.status import SALVAGED
 from el_harness.log.format import (DATA_END_SIZE, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FOOTER_SIZE, MAGIC,
                                MESSAGE_ENCODING, MSG_HEADER, REC_HEADER, SCHEMA_ENCODING,
                                ChannelFormat, FormatError, attachment_crc_ok, chunk_data,
@@ -181,8 +182,6 @@ def read_summary(path) -> dict:
 
 SALVAGE_RECORD = "salvage"
 """Metadata record :func:`recover` adds: what was kept, what is missing and why the walk stopped."""
-SALVAGED_STATUS = "salvaged"
-"""Run status :func:`recover` writes into a surviving ``run`` record when data are missing."""
 GAP_FACTOR = 1.5
 """A data channel has a gap where two kept messages are further apart than this many times its
 median spacing. Data channels are written at one fixed rate, so a lost chunk shows as a spacing
@@ -785,9 +784,9 @@ def _salvage(buf: bytes, pos: int, header: Header, stream) -> Salvage:
         if md.name == SALVAGE_RECORD:  # a salvaged log salvaged again: what was lost then stays said
             record["previous"] = _decoded(md)
         elif md is run_md and not result.data_complete and (run := _decoded(md)) is not None:
-            if run.get("status") != SALVAGED_STATUS:
+            if run.get("status") != SALVAGED:
                 run["recorded_status"] = run.get("status")
-                run["status"] = SALVAGED_STATUS
+                run["status"] = SALVAGED
             w.add_metadata(md.name, encode_metadata(run))
         else:
             w.add_metadata(md.name, md.metadata)

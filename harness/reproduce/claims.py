@@ -24,6 +24,7 @@ import math
 from typing import Callable
 
 from el_harness.reproduce.maps import Axis, ConditionMap, MapRun
+from el_harness.status import Status
 
 CASES = ("nominal", "disturbed")
 BACKENDS = ("analytic", "engine")
@@ -59,7 +60,7 @@ class Claim:
     returns (holds, values shown)."""
     deciding: Deciding | None = None
     condition_map: ConditionMap | None = None
-    fails_on: tuple = ()
+    fails_on: tuple[Status, ...] = ()
     """Run statuses that fail the claim outright in a map cell (a constraint claim: ``boundary``,
     the law stopped where the error reached the band); any other stop leaves the cell unjudged."""
 
@@ -123,7 +124,7 @@ def _compare(metric, label, better=lambda a, b: a < b, runs=("p2-nfctsm", "p2-bl
 def _car_constraint(get, tfs):
     n = sum(get("p3-nfctsm")["constraint"]["violations"])
     blr = get("p3-blr2018")
-    inside = blr["status"] == "completed" and blr["law_min_margin"] > 0
+    inside = blr["status"] == Status.COMPLETED and blr["law_min_margin"] > 0
     return n == 0 and inside, (f"NFCTSM rho violations {n}; Berger (5) inside its funnel: {inside} "
                                f"(min gain margin {blr['law_min_margin']:.3g})")
 
@@ -384,7 +385,7 @@ CLAIMS = (
           "The proposed control meets the constraint on the tracking error for every T_f, even a small one.",
           "ρ-band violations of both joints (count of samples with |e_i| ≥ ρ(t))",
           "0 violations for every T_f", _constraint_all_tf, deciding=BAND_MARGIN,
-          condition_map=_p1_map(_p1_single_cell(), TF_AXIS), fails_on=("boundary",)),
+          condition_map=_p1_map(_p1_single_cell(), TF_AXIS), fails_on=(Status.BOUNDARY,)),
     Claim("P1-effort-energy", "Part 1",
           "The smaller the convergence time T_f, the larger the control effort required.",
           "control energy ∫‖u‖² dt over the run", "more than 1 % larger for each smaller T_f",
@@ -466,7 +467,7 @@ CLAIMS = (
               "The car starts at |e(0)| = 1: its margin is set by ρ(0) (ρ0 chosen 1.99; the paper's text is cut off) "
               "and by how fast the band shrinks, T_f (chosen 1 s).",
               _car_band_cell, P1_HORIZON),
-          fails_on=("boundary",)),
+          fails_on=(Status.BOUNDARY,)),
     Claim("P3-berger-no-convergence", "Part 3",
           "Berger's controller (5) could not drive the error on the car to zero.",
           "final |e| of Berger (5)", "above ρ_T", _car_berger_no_zero,

@@ -21,6 +21,8 @@ import dataclasses
 import math
 from typing import Callable
 
+from el_harness.status import Status
+
 HELD, FAILED, STOPPED = "held", "did not hold", "stopped"
 """A cell's state (``None``: not run on that backend)."""
 
@@ -115,7 +117,7 @@ def evaluate_cell(claim, cell: Cell, lookup: Callable) -> dict:
     out = {"state": None, "values": "", "deciding": None, "deciding_text": "", "stopped": ""}
     if any(r is None for r in results.values()):
         return out
-    bad = {name: r for name, r in results.items() if r["status"] != "completed"}
+    bad = {name: r for name, r in results.items() if r["status"] != Status.COMPLETED}
     if bad:
         stops = ", ".join(sorted({r["status"] for r in bad.values()}))
         out["stopped"] = "; ".join(f"{n}: {r['status']}" + (f" ({r['message']})" if r.get("message") else "")

@@ -42,6 +42,7 @@ import numpy as np
 
 from el_harness.reproduce import claims, maps
 from el_harness import signals
+from el_harness.status import Status
 
 BACKENDS = ("analytic", "engine-ode", "engine")
 CASES = ("nominal", "disturbed")
@@ -140,7 +141,7 @@ def _run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
                 "metrics": metrics, "log": r.log, "final_state": r.final_state, "error": None,
                 "wall": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001 - a run that could not be made is reported, not fatal here
-        return {"spec": dataclasses.asdict(spec), "status": "error", "message": f"{type(exc).__name__}: {exc}",
+        return {"spec": dataclasses.asdict(spec), "status": Status.ERROR, "message": f"{type(exc).__name__}: {exc}",
                 "metrics": None, "log": None, "error": str(exc), "wall": time.perf_counter() - t0}
 
 
@@ -162,7 +163,7 @@ def _map_row(item: MapItem, r, sc, t0: float) -> dict:
 
 
 def _map_error(item: MapItem, exc: Exception, t0: float) -> dict:
-    return {"key": item.key, "status": "error", "message": f"{type(exc).__name__}: {exc}", "metrics": None,
+    return {"key": item.key, "status": Status.ERROR, "message": f"{type(exc).__name__}: {exc}", "metrics": None,
             "log": None, "error": str(exc), "wall": time.perf_counter() - t0}
 
 
@@ -426,7 +427,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     data["maps"] = [map_json(c, quick, map_plan) for c in todo]
     data["map_runs"] = {"made": len(map_plan.items), "reused": map_plan.reused, "worker_seconds": map_wall,
                         "failed": sorted(r["key"] + ": " + r["message"] for r in map_plan.results.values()
-                                         if r["status"] == "error")}
+                                         if r["status"] == Status.ERROR)}
     data["map_figures"] = report.map_figures(data, out_dir)
     data["wall_time"] = time.perf_counter() - t0
     data["phase_walls"] = {"runs": t1 - t0, "maps_figures_agreement": t2 - t1, "report": data["wall_time"] - (t2 - t0)}

@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from el_harness.log import read_log  # noqa: E402
+from el_harness.status import Status  # noqa: E402
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
 E_FLOOR = 1e-14      # |e| axes are logarithmic; exact zeros are drawn at this floor
@@ -354,7 +355,7 @@ def markdown(data: dict) -> str:
                   f"rtol {cfg['rtol']:g} / atol {cfg['atol']:g}, control-period bisection on a "
                   f"{cfg['period_horizon']:g} s horizon, 3 × 3 condition maps. Verdicts on a 2 s horizon are not the paper's "
                   "10 s ones.", ""]
-    errors = [r for r in data["runs"] if r["status"] == "error"]
+    errors = [r for r in data["runs"] if r["status"] == Status.ERROR]
     if errors:
         lines += ["**Runs that could not be made:**", ""] + [f"- {r['spec']['key']} {r['spec']['case']} "
                                                              f"{r['spec']['backend']}: {r['message']}" for r in errors] + [""]
