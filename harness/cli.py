@@ -372,7 +372,7 @@ def cmd_run(args) -> int:
     if args.json:
         print(json.dumps(result.to_json(), indent=2, default=json_default))
     else:
-        print(_format_run(result))
+        print(format_run(result))
     return exit_code(result.status)
 
 
@@ -384,7 +384,8 @@ def exit_code(status: Status) -> int:
     return {Status.COMPLETED: 0, Status.DIVERGED: 1, Status.BOUNDARY: 1, Status.ERROR: 1}[status]
 
 
-def _format_run(r) -> str:
+def format_run(r) -> str:
+    """A run's result as ``harness run`` prints it: status line, notes, metrics."""
     m = r.metrics
     lines = [f"{r.scenario} on {r.backend}: {r.status} at t = {num(r.t_end, 's')}" + (f" ({r.message})" if r.message else ""),
              *(f"  note: {n}" for n in r.notes),
@@ -423,7 +424,7 @@ def cmd_validate(args) -> int:
             report = validate_mjcf(args.mjcf, args.samples, args.seed)
         if args.json:
             out = {"passed": report.passed, "samples": args.samples, "seed": args.seed,
-                   "versions": {**_versions(), "pinocchio": refcheck._pin_version()},
+                   "versions": {**_versions(), "pinocchio": refcheck.pin_version()},
                    "reference": report.to_json()}
             print(json.dumps(out, indent=2, default=json_default))
         else:

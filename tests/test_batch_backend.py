@@ -155,11 +155,10 @@ def test_per_simulation_mjcf_template_gives_the_serialized_tree():
     rng = np.random.default_rng(3)
     masses = [1.0, [1.1, 0.7], *[rng.uniform(0.5, 2.0, 2).tolist() for _ in range(6)], [1e-3, 123.456789]]
     scs = [load("arm-nfctsm", f"disturbance.mismatch.mass_scale={m}") for m in masses]
-    plants = batch_backend._Plants(scs)
-    assert plants._xml_template() is not None  # the fast path is the one tested
+    plants = batch_backend.Plants(scs)
+    assert plants.xml_template() is not None  # the fast path is the one tested
     for s in range(len(scs)):
         fast = plants.true_xml(s)
         if plants.scaled(s):
-            plants._apply(s)
-            assert fast == plants._root.to_xml_string()
+            assert fast == plants.serialized_xml(s)
         assert fast == runner.plants(scs[s])[1].xml  # what the one-by-one run compiles and logs

@@ -64,7 +64,7 @@ def test_another_version_or_an_unknown_system_fails_in_one_line():
 
 @pytest.mark.skipif(not os.path.exists("/proc/self/maps"), reason="reads Linux's /proc/self/maps")
 def test_the_library_opened_is_the_one_this_process_mapped_for_the_bindings():
-    path = os.path.realpath(capi._lib._name)
+    path = os.path.realpath(capi.LIBRARY_PATH)
     assert os.path.dirname(path) == os.path.realpath(os.path.dirname(mujoco.__file__))
     with open("/proc/self/maps") as fh:
         mapped = {line.split()[-1] for line in fh if "libmujoco" in line}
@@ -77,12 +77,12 @@ def test_a_copy_of_the_library_the_bindings_did_not_load_is_refused(tmp_path, mo
     loaded one must fail for a byte-identical copy elsewhere."""
     fake = tmp_path / "mujoco"
     fake.mkdir()
-    shutil.copy(capi._lib._name, fake / os.path.basename(capi._lib._name))
+    shutil.copy(capi.LIBRARY_PATH, fake / os.path.basename(capi.LIBRARY_PATH))
     with pytest.raises(OSError):  # the loader itself: not loaded from there
-        ctypes.CDLL(str(fake / os.path.basename(capi._lib._name)), mode=ctypes.DEFAULT_MODE | os.RTLD_NOLOAD)
+        ctypes.CDLL(str(fake / os.path.basename(capi.LIBRARY_PATH)), mode=ctypes.DEFAULT_MODE | os.RTLD_NOLOAD)
     monkeypatch.setattr(mujoco, "__file__", str(fake / "__init__.py"))
     with pytest.raises(InstallError, match="is not the library the mujoco bindings loaded"):
-        capi._load_library()
+        capi.load_library()
 
 
 def test_the_cli_reports_a_missing_library_in_one_line():

@@ -166,7 +166,7 @@ def test_text_output_formats_settling_times():
          "peak_abs_u": 1.0, "control_energy": 1.0, "total_variation_u": 1.0, "wall_time": 1.0,
          "steps_per_second": 1.0, "steps_kind": "physics steps"}
     r = RunResult("x", "engine", "completed", "", 1.0, 1, 1.0, m, {}, None, np.zeros((0, 1)), [])
-    line = next(ln for ln in cli._format_run(r).splitlines() if "settling" in ln)
+    line = next(ln for ln in cli.format_run(r).splitlines() if "settling" in ln)
     assert line.split(None, 2)[2] == "0.3573 s, not settled"
 
 

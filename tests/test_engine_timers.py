@@ -25,27 +25,27 @@ def _timer_after_step() -> float:
 
 
 def test_no_clock_inside_and_the_callback_restored_after():
-    before = capi._timer_slot.value
+    before = capi.timer_callback()
     assert before is not None  # the bindings install one: what this switch exists for
     assert _timer_after_step() > 0.0  # negative control: outside, MuJoCo times the step
     with capi.engine_timers_off():
-        assert capi._timer_slot.value is None
+        assert capi.timer_callback() is None
         assert _timer_after_step() == 0.0
-    assert capi._timer_slot.value == before
+    assert capi.timer_callback() == before
     assert _timer_after_step() > 0.0
 
 
 def test_nesting_restores_only_at_the_outermost_exit():
-    before = capi._timer_slot.value
+    before = capi.timer_callback()
     with capi.engine_timers_off():
         with capi.engine_timers_off():
             pass
-        assert capi._timer_slot.value is None  # the inner exit must not switch timers back on
-    assert capi._timer_slot.value == before
+        assert capi.timer_callback() is None  # the inner exit must not switch timers back on
+    assert capi.timer_callback() == before
 
 
 def test_overlapping_threads_leave_the_callback_as_found():
-    before = capi._timer_slot.value
+    before = capi.timer_callback()
     inside = threading.Barrier(2)
     leave_first = threading.Event()
     seen = []
@@ -59,7 +59,7 @@ def test_overlapping_threads_leave_the_callback_as_found():
         with capi.engine_timers_off():
             inside.wait()
             leave_first.wait(5)
-            seen.append(capi._timer_slot.value)  # the first thread left; this one still runs timer-free
+            seen.append(capi.timer_callback())  # the first thread left; this one still runs timer-free
 
     threads = [threading.Thread(target=first), threading.Thread(target=second)]
     for t in threads:
@@ -67,13 +67,13 @@ def test_overlapping_threads_leave_the_callback_as_found():
     for t in threads:
         t.join(10)
     assert seen == [None]
-    assert capi._timer_slot.value == before
+    assert capi.timer_callback() == before
 
 
 def test_kept_mode_leaves_timers_on():
-    before = capi._timer_slot.value
+    before = capi.timer_callback()
     with capi.engine_timers_kept(), capi.engine_timers_off():
-        assert capi._timer_slot.value == before
+        assert capi.timer_callback() == before
         assert _timer_after_step() > 0.0
 
 

@@ -70,11 +70,11 @@ def test_round_trip_is_exact(tmp_path):
 
 
 def test_bulk_append_is_byte_identical_to_add_message(tmp_path, monkeypatch):
-    assert logwriter._FAST_APPEND, "mcap is pinned to 1.6.0, the version the bulk path copies"
+    assert logwriter.FAST_APPEND, "mcap is pinned to 1.6.0, the version the bulk path copies"
     monkeypatch.setattr(logformat, "CHUNK_SIZE", 5000)  # chunks also close inside a block
     fast, slow = tmp_path / "fast.mcap", tmp_path / "slow.mcap"
     write_run(fast, n=700, block=70, flush_interval=0.25)
-    monkeypatch.setattr(logwriter, "_FAST_APPEND", False)
+    monkeypatch.setattr(logwriter, "FAST_APPEND", False)
     write_run(slow, n=700, block=70, flush_interval=0.25)
     assert read_summary(fast)["chunk_count"] > 2 * 3
     assert fast.read_bytes() == slow.read_bytes()
@@ -220,7 +220,7 @@ def test_disk_full_simulated_keeps_partial_salvageable(tmp_path, monkeypatch):
         budget[0] -= n
         return n
 
-    monkeypatch.setattr(logwriter, "_os_write", short_write)
+    monkeypatch.setattr(logwriter, "os_write", short_write)
     w = RunLogWriter(tmp_path / "full.mcap", flush_interval=0.05)
     for topic, f in CHANNELS.items():
         w.add_channel(topic, f)

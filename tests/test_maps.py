@@ -29,7 +29,7 @@ def grid_of(held_fn, xs, ys, stopped=()):
 
 
 def _span_cells(text: str, axis: maps.Axis, values) -> set[int]:
-    """Indices of ``values`` a span of ``maps._span`` names (its wording, read back)."""
+    """Indices of ``values`` a span of ``maps.describe``'s sentence names (its wording, read back)."""
     text = text.strip()
     num = lambda t: float(t.replace(axis.unit, "").strip())  # noqa: E731
     idx = range(len(values))

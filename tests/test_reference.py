@@ -98,7 +98,7 @@ def test_free_joint_transform_is_needed(monkeypatch):
     """Without M_mj = T M_pin Tᵀ (free joint linear velocity in the world frame) M disagrees."""
     model = _model()
     ref = reference.build(model)
-    monkeypatch.setattr(reference, "_to_mj_matrix", lambda ref, M, Rs: None)
+    monkeypatch.setattr(reference, "to_mj_matrix", lambda ref, M, Rs: None)
     r = refcheck.validate_model(model, 50, 0, ref=ref)
     assert "engine-pinocchio:mass_matrix" in r.failed()
 

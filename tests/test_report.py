@@ -103,7 +103,7 @@ def test_the_check_finds_what_a_reader_would_trip_on(tmp_path):
 
 def test_table_headers_with_bars_stay_tables(tmp_path):
     """A header such as "max |e|" once split into extra columns and left the whole table raw."""
-    md = "\n".join(report._table(["run", "max |e|", "peak |u|"], [["a", "1, 2", "|e_i|"]]))
+    md = "\n".join(report.markdown_table(["run", "max |e|", "peak |u|"], [["a", "1, 2", "|e_i|"]]))
     page = report.to_html(md)
     assert not html_problems(page, tmp_path)
     assert page.count("<th>") == 3 and page.count("<td>") == 3

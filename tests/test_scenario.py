@@ -37,7 +37,7 @@ def test_every_registered_scenario_resolves_and_round_trips(name, tmp_path):
 def test_show_config_toml_holds_every_value_bit_for_bit(name):
     """``to_toml`` (tomli-w) loses nothing: the TOML it prints parses to the resolved config with
     every float's bits; the comparison itself tells a 15-digit writer's floats from the true ones."""
-    config = scenario._toml_plain(scenario.load(name).config)
+    config = scenario.toml_plain(scenario.load(name).config)
     assert same_bits(tomllib.loads(scenario.to_toml(config)), config)
     assert not same_bits(float(f"{0.1 + 0.2:.15g}"), 0.1 + 0.2) and not same_bits(-0.0, 0.0)
 

@@ -117,10 +117,10 @@ log_rate_hz = 50.0
 
 
 def test_log_spaced_grids_are_detected_for_log_axes():
-    assert sweepspec._log_spaced([5e-6, 2e-5, 1e-4])
-    assert sweepspec._log_spaced([1e-3, 1e-1])
-    assert not sweepspec._log_spaced([1, 2, 3, 4])
-    assert not sweepspec._log_spaced([-1.0, 1.0, 2.0])
+    assert sweepspec.log_spaced([5e-6, 2e-5, 1e-4])
+    assert sweepspec.log_spaced([1e-3, 1e-1])
+    assert not sweepspec.log_spaced([1, 2, 3, 4])
+    assert not sweepspec.log_spaced([-1.0, 1.0, 2.0])
 
 
 @pytest.mark.parametrize("text, match", [

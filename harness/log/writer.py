@@ -47,12 +47,16 @@ from el_harness.log.format import (COMPRESSIONS, EVENT_SCHEMA_NAME, EVENTS_TOPIC
                                log_times, open_mcap_writer)
 from el_harness.safeout import fsync_dir
 
-_os_write = os.write  # tests replace this to simulate a full disk
+os_write = os.write
+"""The one call that writes a log's bytes to its file: a seam where a test or a reliability
+campaign puts a full disk or a short write."""
 _DRAIN_BYTES = 8 << 20
 """Pending bytes after which the sink writes to the file even between flushes (bounds memory
 when ``flush_interval`` is long; the file is then still a prefix of a valid MCAP)."""
 _MAX_T = 2.0**64 / 1e9 * (1 - 1e-15)
-_FAST_APPEND = mcap.writer.__version__ == "1.6.0"
+FAST_APPEND = mcap.writer.__version__ == "1.6.0"
+"""Whether the bulk append path may run: it copies mcap 1.6.0's chunk handling (byte-identical to
+``add_message``, tested), so any other mcap version writes message by message."""
 _MESSAGE_RECORD = struct.Struct("<BQHIQQ")
 
 
@@ -111,7 +115,7 @@ class _FileSink:
         done = 0
         try:
             while done < len(data):
-                n = _os_write(self._fd, view[done:])
+                n = os_write(self._fd, view[done:])
                 if n <= 0:
                     raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
                 done += n
@@ -185,7 +189,7 @@ class RunLogWriter:
             raise LogError(f"{self.partial_path}: cannot create the log: {e.strerror or e}") from e
         self._sink = _FileSink(fd, self.partial_path)
         self._mcap = open_mcap_writer(self._sink, compression)
-        self._fast = _FAST_APPEND and hasattr(self._mcap, "_Writer__chunk_builder")
+        self._fast = FAST_APPEND and hasattr(self._mcap, "_Writer__chunk_builder")
         self._channels: dict[str, _Channel] = {}
         self._window = 0.0
         self._t_max = 0.0

@@ -265,7 +265,8 @@ def _fmt(x, nd=3):
     return str(x)
 
 
-def _table(header, rows) -> list[str]:
+def markdown_table(header, rows) -> list[str]:
+    """A GitHub Markdown table's lines; every cell's ``|`` escaped."""
     def cell(c) -> str:
         return str(c).replace("|", "\\|")  # a bare | would split the cell (headers too: "max |e|")
 
@@ -375,14 +376,14 @@ def markdown(data: dict) -> str:
             marks.append(_details(mark, o["values"]))
         rows.append([v["id"], v["text"], f"{v['metric']}; rule: {v['rule']}", *marks, f"**{v['verdict']}**",
                      _deciding_cell(v)])
-    lines += _table(["claim", "paper says", "metric and rule", *(f"{c}, {b}" for c, b in conds), "verdict",
+    lines += markdown_table(["claim", "paper says", "metric and rule", *(f"{c}, {b}" for c, b in conds), "verdict",
                      "deciding quantity (nominal, analytic)"], rows) + [""]
     lines += _why(data)
 
     lines += ["## Parameters", "", "Stated by the paper:", ""]
-    lines += _table(["parameter", "paper", "here"], PAPER_STATED) + ["", "Left open by the paper, chosen here "
+    lines += markdown_table(["parameter", "paper", "here"], PAPER_STATED) + ["", "Left open by the paper, chosen here "
                                                                       "(equations note, section 3):", ""]
-    lines += _table(["parameter", "paper", "chosen"], CHOSEN) + [""]
+    lines += markdown_table(["parameter", "paper", "chosen"], CHOSEN) + [""]
 
     lines += ["## Runs", "", "Every run's log is an MCAP file (open it in Foxglove with `docs/foxglove_layout.json`; "
               "`harness replay LOG --verify` re-runs it).", ""]
@@ -395,7 +396,7 @@ def markdown(data: dict) -> str:
                      _fmt(c.get("min_margin")), _fmt(m.get("settling_time")), _fmt(m.get("peak_abs_u")),
                      _fmt(m.get("control_energy")), _fmt(m.get("total_variation_u")), _fmt(r.get("wall"), 2),
                      f"`{Path(r['log']).name}`" if r["log"] else "—"])
-    lines += _table(["run", "case", "backend", "status", "max |e|", "final |e|", "ρ violations", "min margin ρ−|e|",
+    lines += markdown_table(["run", "case", "backend", "status", "max |e|", "final |e|", "ρ violations", "min margin ρ−|e|",
                      "settling [s]", "peak |u|", "∫‖u‖² dt", "TV(u)", "wall [s]", "log"], rows) + [""]
 
     lines += ["## Largest stable control period", "",
@@ -409,7 +410,7 @@ def markdown(data: dict) -> str:
         else:
             rows.append([p["scenario"], _fmt(p["max_stable_period"]), _fmt(p["min_unstable_period"]),
                          _fmt(p["duration"]), p.get("note") or f"{p['probes']} probes"])
-    lines += _table(["scenario", "largest stable h [s]", "smallest unstable h [s]", "horizon [s]", "note"], rows) + [""]
+    lines += markdown_table(["scenario", "largest stable h [s]", "smallest unstable h [s]", "horizon [s]", "note"], rows) + [""]
 
     lines += ["## Engine accuracy (open loop, `harness validate`)", "",
               "Max |q error| at the 10 ms hold boundaries over 1 s against DOP853 (rtol 1e-12) on the same held "
@@ -421,7 +422,7 @@ def markdown(data: dict) -> str:
             rows.append([f"{dt:g}"] + [_fmt(acc["errors"][i][k]["qpos_error"]) for i in integs])
         rows.append(["order"] + [_fmt(acc["orders"][i]["order"]) for i in integs])
         lines += [f"**{model}** (reference error estimate {acc['reference_error']:.1e})", ""]
-        lines += _table(["dt [s]"] + integs, rows) + [""]
+        lines += markdown_table(["dt [s]"] + integs, rows) + [""]
         lines += [f"- {n}" for n in acc.get("notes", [])] + ([""] if acc.get("notes") else [])
         if acc["energy_drift"]:
             lines += ["Energy drift of the unforced, undamped arm (dt = 1 ms, 10 s, max |ΔE| / max kinetic energy): "
@@ -433,7 +434,7 @@ def markdown(data: dict) -> str:
     rows = [[a["key"], a["case"], _fmt(a.get("engine-ode", {}).get("max_abs_e_diff")),
              _fmt(a.get("engine", {}).get("max_abs_e_diff")),
              _fmt(a.get("engine", {}).get("samples"))] for a in data["agreement"]]
-    lines += _table(["run", "case", "engine-ode vs analytic", "engine vs analytic", "samples"], rows) + [""]
+    lines += markdown_table(["run", "case", "engine-ode vs analytic", "engine vs analytic", "samples"], rows) + [""]
 
     lines += ["## Deviations found in the paper's equations", ""] + [f"- {d}" for d in DEVIATIONS] + [""]
     lines += ["Effect, measured (arm, T_f = 1 s, analytic backend): corrected law against the printed one.", ""]
@@ -446,7 +447,7 @@ def markdown(data: dict) -> str:
                 m = r["metrics"]
                 rows.append([case, name, r["status"], _fmt(m["max_abs_error"]), _fmt(m["final_abs_error"]),
                              _fmt(m["constraint"]["violations"]), _fmt(m["peak_abs_u"]), _fmt(m["control_energy"])])
-    lines += _table(["case", "variant", "status", "max |e|", "final |e|", "ρ violations", "peak |u|", "∫‖u‖² dt"],
+    lines += markdown_table(["case", "variant", "status", "max |e|", "final |e|", "ρ violations", "peak |u|", "∫‖u‖² dt"],
                     rows) + [""]
     lines += ["## Figures", ""]
     for f in data["figures"]:

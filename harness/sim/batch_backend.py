@@ -390,7 +390,7 @@ def log_rows(step, run, bound, fixed, state, work, log):
             z[s, j] += K * h * work.zdot[s, j]
 
 
-class _Plants:
+class Plants:
     """The group's compiled model and, per simulation, the mass factors and MJCF texts."""
 
     def __init__(self, scenarios: list[Scenario]):
@@ -445,12 +445,18 @@ class _Plants:
         if not self.scaled(s):
             return self.base.xml
         self._apply(s)
-        template = self._xml_template()
+        template = self.xml_template()
         if template is None:
             return self._root.to_xml_string()
         return template.format(*(b.inertial.get_attribute_xml_string("mass") for b in self._bodies))
 
-    def _xml_template(self) -> str | None:
+    def serialized_xml(self, s: int) -> str:
+        """Simulation s's MJCF serialized from the whole scaled tree: what ``true_xml``'s
+        template must reproduce (the slow path, taken when no template can be made)."""
+        self._apply(s)
+        return self._root.to_xml_string()
+
+    def xml_template(self) -> str | None:
         """The tree's XML with each scaled body's mass text as a ``str.format`` field (``mass="{i}"``),
         or None if a mass text is not unique in it (then every call serializes the tree)."""
         if not hasattr(self, "_template"):
@@ -508,7 +514,7 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
         if group_key(sc) != key:
             raise InputError("run_batch needs runs that share one compiled model (el_harness.sim.batch_backend.group_key)")
     sc0 = scenarios[0]
-    plants = _Plants(scenarios)
+    plants = Plants(scenarios)
     nominal, base = plants.nominal, plants.base
     layout = runner.layout_for(sc0, base)
     ny, nv, nu = sc0.ny, base.model.nv, base.model.nu

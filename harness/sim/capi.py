@@ -64,12 +64,11 @@ def library_file(entries, system: str, version: str, folder="the mujoco package 
     return name
 
 
-def _load_library() -> ctypes.CDLL:
-    """The libmujoco the Python bindings loaded (their package folder), opened a second time.
+def library_path() -> str:
+    """The path of the libmujoco the Python bindings link against, in their package folder.
 
-    On Linux the file must be one this process has already loaded (``RTLD_NOLOAD``): a second
-    copy of the library would hold its own ``mjcb_time`` and its own code, not the bindings'.
-    Elsewhere the name alone decides (the check is tested only where it can run here).
+    Raises:
+      InstallError: the folder cannot be listed or holds no file of this system's name.
     """
     from el_harness.errors import InstallError
 
@@ -78,7 +77,22 @@ def _load_library() -> ctypes.CDLL:
         entries = os.listdir(folder)
     except OSError as exc:
         raise InstallError(f"MuJoCo's shared library: cannot list {folder}: {exc.strerror or exc}") from None
-    path = os.path.join(folder, library_file(entries, platform.system(), mujoco.__version__, folder))
+    return os.path.join(folder, library_file(entries, platform.system(), mujoco.__version__, folder))
+
+
+def load_library() -> ctypes.CDLL:
+    """The libmujoco the Python bindings loaded (:func:`library_path`), opened a second time.
+
+    On Linux the file must be one this process has already loaded (``RTLD_NOLOAD``): a second
+    copy of the library would hold its own ``mjcb_time`` and its own code, not the bindings'.
+    Elsewhere the name alone decides (the check is tested only where it can run here).
+
+    Raises:
+      InstallError: no such file, or (Linux) a file the bindings did not load.
+    """
+    from el_harness.errors import InstallError
+
+    path = library_path()
     noload = os.RTLD_NOLOAD if platform.system() == "Linux" else 0
     try:
         return ctypes.CDLL(path, mode=ctypes.DEFAULT_MODE | noload)
@@ -87,11 +101,14 @@ def _load_library() -> ctypes.CDLL:
         raise InstallError(f"MuJoCo's shared library {path} {why} ({' '.join(str(exc).split())})") from None
 
 
-_lib = _load_library()
+LIBRARY_PATH = library_path()
+"""The file :data:`LIBRARY` was opened from (the bindings' own copy)."""
+LIBRARY = load_library()
+"""MuJoCo's shared library, the bindings' copy: where the function addresses below come from."""
 
 
 def _addr(name: str) -> int:
-    return int(ctypes.cast(getattr(_lib, name), ctypes.c_void_p).value)
+    return int(ctypes.cast(getattr(LIBRARY, name), ctypes.c_void_p).value)
 
 
 # Function addresses, passed to compiled loops as plain integers (keeps them cacheable: a
@@ -132,7 +149,7 @@ def call3(typingctx, fptr, a, b, c):
     return sig, codegen
 
 
-_timer_slot = ctypes.c_void_p.in_dll(_lib, "mjcb_time")
+_timer_slot = ctypes.c_void_p.in_dll(LIBRARY, "mjcb_time")
 _timer_lock = threading.Lock()
 _timer_depth = 0
 _timer_saved = None
@@ -188,6 +205,12 @@ def engine_timers_off():
             if _timer_depth == 0:
                 _timer_slot.value = _timer_saved
                 _timer_saved = None
+
+
+def timer_callback() -> int | None:
+    """The address of MuJoCo's ``mjcb_time`` callback now: the bindings' own outside the harness's
+    runs, None while :func:`engine_timers_off` holds (what the timer tests observe)."""
+    return _timer_slot.value
 
 
 def address(obj) -> int:

@@ -518,13 +518,13 @@ def _plain(v):
     return v
 
 
-def _toml_plain(v):
+def toml_plain(v):
     """A resolved scenario's value as tomli-w takes it: tuples and arrays as lists, numpy scalars
     as Python's, None (which TOML lacks) as the string "none"."""
     if isinstance(v, dict):
-        return {str(k): _toml_plain(x) for k, x in v.items()}
+        return {str(k): toml_plain(x) for k, x in v.items()}
     if isinstance(v, (list, tuple, np.ndarray)):
-        return [_toml_plain(x) for x in (v.tolist() if isinstance(v, np.ndarray) else v)]
+        return [toml_plain(x) for x in (v.tolist() if isinstance(v, np.ndarray) else v)]
     if isinstance(v, np.generic):
         return v.item()
     return "none" if v is None else v
@@ -537,4 +537,4 @@ def to_toml(config: dict) -> str:
     valid TOML that reads back to the same value, floats bit for bit; None, which TOML lacks,
     prints as "none".
     """
-    return tomli_w.dumps(_toml_plain(config))
+    return tomli_w.dumps(toml_plain(config))

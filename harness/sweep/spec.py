@@ -236,7 +236,7 @@ def _bool(value, key: str) -> bool:
     return value
 
 
-def _log_spaced(values: list) -> bool:
+def log_spaced(values: list) -> bool:
     """Whether a grid reads as log-spaced: positive numbers whose logarithms are spaced more
     evenly than the numbers themselves (two values: a ratio of 100 or more)."""
     if len(values) < 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
@@ -282,7 +282,7 @@ def parse_param(key: str, table: Any) -> Param:
             raise InputError(f"{where}: empty grid (values = [])")
         if "num" in table:
             raise InputError(f"{where}: num goes with start/stop or random, not with values")
-        log = log or _log_spaced(values)
+        log = log or log_spaced(values)
     elif kind == "range":
         for k in ("start", "stop", "num"):
             if k not in table:

@@ -148,7 +148,7 @@ DAMAGED = "a damaged table is never rewritten: repair or move the file, or use a
 def read_rows(path: Path, *, table: bool = True) -> dict[str, dict]:
     """key -> the last row of each run in a ``results.jsonl`` (``table``) or ``superseded.jsonl``.
 
-    A row cut short by a kill (see ``_torn``) is skipped: its run is run again.
+    A row cut short by a kill (see ``is_torn``) is skipped: its run is run again.
 
     Raises:
       InputError: naming the file and line: not UTF-8, not a JSON object, a row without an
@@ -175,7 +175,7 @@ def read_rows(path: Path, *, table: bool = True) -> dict[str, dict]:
             try:
                 row = json.loads(text)
             except json.JSONDecodeError as exc:
-                if _torn(text):
+                if is_torn(text):
                     continue  # a row torn by a kill; its run is run again
                 raise InputError(f"{path}, line {n}: not a JSON row ({exc.msg}, column {exc.colno}); "
                                  f"{DAMAGED}") from None
@@ -214,7 +214,7 @@ def _short(v) -> str:
 _PARTIAL_TOKEN = re.compile(r"[-+.\w]+$")
 
 
-def _torn(text: str) -> bool:
+def is_torn(text: str) -> bool:
     """Whether ``text`` is a JSON object cut short: what a kill part-way through a row's write leaves
     (the appender ends such a line before the next row, so it may be anywhere in the file).
 

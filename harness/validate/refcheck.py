@@ -304,7 +304,7 @@ def _perturbed_inertia(ref: reference.Reference, body: int, eps: float):
     pm = ref.pin_model.copy()
     jp, X = ref.body_joint[body]
     m = ref.mj
-    I = reference._body_inertia(pin, m, body)
+    I = reference.pinocchio_inertia(pin, m, body)
     dI = pin.Inertia(eps * I.mass, I.lever, eps * I.inertia)
     pm.inertias[jp] = pm.inertias[jp] + X.act(dI)
     return pm
@@ -624,7 +624,7 @@ def format_text(r: ReferenceReport) -> str:
     """The report as a table per pair, notes after."""
     def fmt(x):  # NaN: not computed (no sample to compare)
         return num(None if isinstance(x, float) and math.isnan(x) else x)
-    lines = [f"{r.source}: nv={r.nv}, against Pinocchio {_pin_version()} built from the compiled model "
+    lines = [f"{r.source}: nv={r.nv}, against Pinocchio {pin_version()} built from the compiled model "
              f"({r.sampling['states']} states, seed {r.sampling['seed']}, {num(r.seconds, 's')})"]
     for pair, checks in r.pairs.items():
         lines.append(f"  [{pair}]")
@@ -642,7 +642,8 @@ def format_text(r: ReferenceReport) -> str:
     return "\n".join(lines)
 
 
-def _pin_version() -> str:
+def pin_version() -> str:
+    """The installed Pinocchio's version, ``"?"`` if it does not import."""
     try:
         return reference.import_pinocchio().__version__
     except Exception:

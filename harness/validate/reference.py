@@ -99,7 +99,9 @@ def _se3(pin, quat_wxyz, pos):
     return pin.SE3(R.reshape(3, 3), np.asarray(pos, dtype=float))
 
 
-def _body_inertia(pin, model: mujoco.MjModel, b: int):
+def pinocchio_inertia(pin, model: mujoco.MjModel, b: int):
+    """Body ``b``'s ``pin.Inertia`` (mass, centre of mass and inertia in the body frame) from the
+    compiled model: MuJoCo's principal inertia rotated by ``body_iquat``."""
     R = np.empty(9)
     mujoco.mju_quat2Mat(R, model.body_iquat[b])
     R = R.reshape(3, 3)
@@ -164,7 +166,7 @@ def build(model: mujoco.MjModel) -> Reference:
                 armature[d0:d0 + 3] = 0.0
         body_joint[b] = (jp, X)
         if jp != 0 and model.body_mass[b] > 0:
-            pm.appendBodyToJoint(jp, _body_inertia(pin, model, b), X)
+            pm.appendBodyToJoint(jp, pinocchio_inertia(pin, model, b), X)
             moving.append(b)
     pm.armature = armature
     if pm.nv != model.nv:
@@ -243,7 +245,7 @@ def evaluate(ref: Reference, qpos, qvel, *, qacc=None, tau=None, coriolis=False,
         if want_M:
             M = pin.crba(pm, data, q)
             M = np.triu(M) + np.triu(M, 1).T
-            _to_mj_matrix(ref, M, Rs)
+            to_mj_matrix(ref, M, Rs)
             out["M"][i] = M
         if want_b:
             out["bias"][i] = _to_mj_force(ref, pin.rnea(pm, data, q, v, dv).copy(), Rs, None)
@@ -277,11 +279,11 @@ def _mj_M(ref, pm, data, q, Rs):
     pin = import_pinocchio()
     M = pin.crba(pm, data, q)
     M = np.triu(M) + np.triu(M, 1).T
-    _to_mj_matrix(ref, M, Rs)
+    to_mj_matrix(ref, M, Rs)
     return M
 
 
-def _to_mj_matrix(ref, M, Rs):
+def to_mj_matrix(ref, M, Rs):
     """In place: M_mj = T M_pin Tᵀ, plus the free joints' linear armature."""
     for k, ((_, d0), R) in enumerate(zip(ref.free, Rs)):
         s = slice(d0, d0 + 3)

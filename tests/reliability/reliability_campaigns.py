@@ -96,7 +96,7 @@ def row_mjcf(workdir: Path, n_per_model: int = 1000, seed: int = 0) -> dict:
     return _result("mjcf", bad == 0, figure, **res)
 
 
-def _mjcf_wrong_cases() -> dict[str, tuple[str, str, str]]:
+def mjcf_wrong_cases() -> dict[str, tuple[str, str, str]]:
     arm = rl.MODELS["two_link_arm"].read_text()
     car = rl.MODELS["mass_on_car"].read_text()
     return {
@@ -145,7 +145,7 @@ def row_mjcf_wrong(workdir: Path) -> dict:
     cases, failures = {}, []
     started = []
     real_validate = validate.validate_plant
-    for name, (model, text, match) in _mjcf_wrong_cases().items():
+    for name, (model, text, match) in mjcf_wrong_cases().items():
         path = workdir / (name.replace(" ", "_").replace("(", "").replace(")", "") + ".xml")
         path.write_text(text)
         rec = {"model": model}
@@ -169,7 +169,7 @@ def row_mjcf_wrong(workdir: Path) -> dict:
         finally:
             validate.validate_plant = real_validate
         rec["cli_exit"], rec["cli_stderr"] = code, err
-        ok = (rec["load_plant"] == "ModelError" and match in rec.get("message", "") and rl._one_line(rec["message"])
+        ok = (rec["load_plant"] == "ModelError" and match in rec.get("message", "") and rl.one_line(rec["message"])
               and code == 2 and len(err.strip().splitlines()) == 1 and err.startswith("harness: error:")
               and name not in started)
         # "compiles but wrong": MuJoCo itself must accept these (else the case tests MuJoCo, not us)
@@ -252,7 +252,7 @@ LAW_SCENARIO = {"nfctsm": "arm-nfctsm", "funnel-blr2018": "arm-funnel-blr2018", 
                 "funnel-hackl2013": "arm-funnel-hackl2013", "computed-torque": "arm-computed-torque"}
 
 
-def _inside(v: float, lo, hi, lo_open, hi_open) -> bool:
+def in_range(v: float, lo, hi, lo_open, hi_open) -> bool:
     if not math.isfinite(v):
         return False
     return (v > lo if lo_open else v >= lo) and (v < hi if hi_open else v <= hi)
@@ -433,13 +433,13 @@ def row_params(max_examples: int = 200, seed: int = 0) -> dict:
             @given(v=values)
             def prop(v):
                 seen[0] += 1
-                inside = _inside(float(v), lo, hi, lo_open, hi_open)
+                inside = in_range(float(v), lo, hi, lo_open, hi_open)
                 try:
                     law.Params(**{field: v})
                 except InvalidParameter as e:
                     assert not inside, f"{law_name}.{field} = {v!r} is inside the range but rejected: {e}"
                     assert field in str(e), f"{law_name}.{field} = {v!r}: the message does not name the field: {e}"
-                    assert rl._one_line(str(e))
+                    assert rl.one_line(str(e))
                 else:
                     assert inside, f"{law_name}.{field} = {v!r} is outside the range but accepted"
 
@@ -502,7 +502,7 @@ BOUNDARY_CASES = [
     ("paper law, 1 ms control period", "arm-nfctsm", ["simulation.timestep=1e-5", "simulation.control_period=1e-3"], 0.5),
 ]
 
-_STOP_OF = {"guard": "diverged", "nonfinite_u": "diverged", "boundary": "boundary", "nonfinite_state": "diverged",
+STOP_OF = {"guard": "diverged", "nonfinite_u": "diverged", "boundary": "boundary", "nonfinite_state": "diverged",
             "warning": "diverged", "time": "diverged"}
 
 
@@ -517,13 +517,13 @@ def _check_stopped_run(sc, backend: str, out: Path, expect: str, oracle: bool = 
     if oracle and backend == "engine":
         o = rl.oracle_engine(sc)
         rec["oracle"] = o
-        firsts = {k: v for k, v in o.items() if k in _STOP_OF and v is not None}
+        firsts = {k: v for k, v in o.items() if k in STOP_OF and v is not None}
         if firsts:
             kind, step = min(firsts.items(), key=lambda kv: kv[1])
             rec["oracle_first"] = {"kind": kind, "step": step, "t": step * sc.timestep}
             # Detected within one control step of the first bad value: here exactly at it.
             rec["late_control_steps"] = (r.steps - step) / sc.steps_per_control
-            ok &= r.steps == step and _STOP_OF[kind] == r.status
+            ok &= r.steps == step and STOP_OF[kind] == r.status
         else:
             ok = False
             rec["oracle_first"] = None
@@ -850,7 +850,7 @@ def row_disk_full(workdir: Path) -> dict:
             ok = False
         except LogError as e:
             details["dev_full"] = str(e)
-            ok &= "No space left on device" in str(e) and rl._one_line(str(e)) and not calls
+            ok &= "No space left on device" in str(e) and rl.one_line(str(e)) and not calls
     figure = ((f"1 MB tmpfs: exit {details.get('exit')}, one line '{details.get('stderr', '')[:90]}...', the .partial "
                f"salvaged to a bit-exact prefix ({details.get('salvaged', {}).get('/state', 0)} /state rows, up to "
                f"t = {details.get('salvaged_t')} s); " if mounted else "tmpfs: SKIPPED (mount not permitted); ")
@@ -858,7 +858,7 @@ def row_disk_full(workdir: Path) -> dict:
     return _result("disk-full", ok, figure, skipped_tmpfs=not mounted, **details)
 
 
-def _small_run_log(workdir: Path, duration: float = 0.05) -> Path:
+def small_run_log(workdir: Path, duration: float = 0.05) -> Path:
     from el_harness.sim import runner
 
     sc = _scenario("arm-nfctsm-disturbed", [], duration)
@@ -868,7 +868,7 @@ def _small_run_log(workdir: Path, duration: float = 0.05) -> Path:
 def row_log_fuzz(workdir: Path, n: int = 10_000, seed: int = 0) -> dict:
     workdir = Path(workdir) / "log-fuzz"
     workdir.mkdir(parents=True, exist_ok=True)
-    log = _small_run_log(workdir)
+    log = small_run_log(workdir)
     res = rl.fuzz_log(log, n, seed, workdir)
     c = res["counts"]
     ok = c["silent"] == 0 and c["bad_error"] == 0 and c["summary_bad_error"] == 0 and c["raised"] + c["identical"] == n

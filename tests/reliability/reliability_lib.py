@@ -159,7 +159,7 @@ class Worker:
         self.close()
 
 
-def _one_line(message: str) -> bool:
+def one_line(message: str) -> bool:
     return bool(message.strip()) and "\n" not in message and "\r" not in message
 
 
@@ -168,7 +168,7 @@ def _classify_error(exc: BaseException) -> dict:
 
     msg = str(exc)
     if isinstance(exc, HarnessError):
-        if _one_line(msg):
+        if one_line(msg):
             return {"outcome": "rejected", "type": type(exc).__name__, "message": msg}
         return {"outcome": "bad_error", "type": type(exc).__name__, "message": msg,
                 "why": "HarnessError message is not one non-empty line"}
@@ -233,7 +233,7 @@ def handle_mjcf(req: dict) -> dict:
     try:
         why = _crosscheck(plant)
     except HarnessError as exc:
-        if not _one_line(str(exc)):
+        if not one_line(str(exc)):
             return _classify_error(exc)
         return {"outcome": "detected", "message": f"the cross-check raised {type(exc).__name__}: {exc}"}
     except BaseException as exc:  # noqa: BLE001
@@ -1002,7 +1002,7 @@ def fuzz_log(path: Path, n: int, seed: int, workdir: Path) -> dict:
         try:
             got = read_log(bad)
         except LogError as e:
-            ok = _one_line(str(e)) and str(bad) in str(e)
+            ok = one_line(str(e)) and str(bad) in str(e)
             counts["raised" if ok else "bad_error"] += 1
             if not ok:
                 failures.append({"case": i, "mutation": what, "error": str(e)[:300]})
@@ -1019,7 +1019,7 @@ def fuzz_log(path: Path, n: int, seed: int, workdir: Path) -> dict:
             read_summary(bad)
             counts["summary_read"] += 1
         except LogError as e:
-            counts["summary_raised" if _one_line(str(e)) else "summary_bad_error"] += 1
+            counts["summary_raised" if one_line(str(e)) else "summary_bad_error"] += 1
         except Exception as e:  # noqa: BLE001
             counts["summary_bad_error"] += 1
             failures.append({"case": i, "mutation": what, "error": f"read_summary {type(e).__name__}: {e}"})

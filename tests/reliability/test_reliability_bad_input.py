@@ -45,11 +45,11 @@ def mjcf_wrong(tmp_path_factory):
     return C.row_mjcf_wrong(tmp_path_factory.mktemp("mjcf-wrong"))
 
 
-@pytest.mark.parametrize("case", sorted(C._mjcf_wrong_cases()))
+@pytest.mark.parametrize("case", sorted(C.mjcf_wrong_cases()))
 def test_mjcf_that_compiles_but_does_not_fit_is_rejected(mjcf_wrong, case):
     rec = mjcf_wrong["cases"][case]
     assert rec["mujoco_compiles"], rec  # MuJoCo accepts it: the harness has to catch it
-    assert rec["load_plant"] == "ModelError" and rl._one_line(rec["message"]), rec
+    assert rec["load_plant"] == "ModelError" and rl.one_line(rec["message"]), rec
     assert rec["cli_exit"] == 2 and len(rec["cli_stderr"].strip().splitlines()) == 1, rec
     assert rec["ok"], rec  # the expected words, and harness validate never started a check
 
@@ -128,7 +128,7 @@ def test_scenario_wrong_types_are_one_line_input_errors(case):
     table[path[-1]] = value
     with pytest.raises(InputError) as info:
         scenario.resolve(raw, "x")
-    assert match in str(info.value) and rl._one_line(str(info.value))
+    assert match in str(info.value) and rl.one_line(str(info.value))
 
 
 @pytest.mark.parametrize("variant, match", [({"mass_scale": "heavy"}, "mass_scale must be a number"),
@@ -172,14 +172,14 @@ def test_controller_ranges_over_the_whole_real_line(law_name, field, value):
     naming the field (``row_params`` runs the same property with 2000 examples per field)."""
     from el_harness import controllers
     lo, hi, lo_open, hi_open = C.RANGES[law_name][field]
-    inside = C._inside(float(value), lo, hi, lo_open, hi_open)
+    inside = C.in_range(float(value), lo, hi, lo_open, hi_open)
     law = controllers.get(law_name)
     if inside:
         law.Params(**{field: value})
     else:
         with pytest.raises(InvalidParameter) as info:
             law.Params(**{field: value})
-        assert field in str(info.value) and rl._one_line(str(info.value))
+        assert field in str(info.value) and rl.one_line(str(info.value))
 
 
 @pytest.mark.parametrize("law_name, field", _law_fields())
@@ -192,7 +192,7 @@ def test_controller_range_bounds_exactly(law_name, field):
         if not math.isfinite(b):
             continue
         for v in (math.nextafter(b, -math.inf), b, math.nextafter(b, math.inf)):
-            if C._inside(v, lo, hi, lo_open, hi_open):
+            if C.in_range(v, lo, hi, lo_open, hi_open):
                 law.Params(**{field: v})
             else:
                 with pytest.raises(InvalidParameter, match=field):

@@ -33,7 +33,7 @@ def test_oracle_sees_nothing_on_a_healthy_run():
     """The independent loop is not trigger-happy: a completed run has no stop event in it."""
     sc = scenario.load("car-computed-torque", ["simulation.timestep=1e-3"], 0.5)
     o = rl.oracle_engine(sc)
-    assert all(o[k] is None for k in C._STOP_OF), o
+    assert all(o[k] is None for k in C.STOP_OF), o
     assert o["steps_run"] == 500
     assert runner.run(sc, "engine").status == "completed"
 
@@ -80,7 +80,7 @@ def test_same_log_sees_a_one_bit_difference(tmp_path):
     """The fuzz's equality check can fail: one changed bit of one float, one changed event."""
     from el_harness.log import read_log
 
-    data = read_log(C._small_run_log(tmp_path, 0.02))
+    data = read_log(C.small_run_log(tmp_path, 0.02))
     assert rl.same_log(data, copy.deepcopy(data))
     other = copy.deepcopy(data)
     q = other.channels["/state"]["q"]
