@@ -55,7 +55,7 @@ def main():
     best = {1: (float("inf"), None), 2: (float("inf"), None)}
     # Fill numba's cache first (untimed): after a source change the first sweep compiles
     # for ~30 s, which would land in whichever measurement came first.
-    sweep._warm_up(spec, sweepspec.validate(spec, spec.runs()[:1]))
+    sweep.warm_up(spec, sweepspec.validate(spec, spec.runs()[:1]))
     try:
         for _ in range(args.repeat):
             for workers in (1, 2):

@@ -1,8 +1,9 @@
 """Stop signals: SIGINT (Ctrl-C) and SIGTERM (what ``timeout`` and batch schedulers send) mean
 the same thing to every command: stop, keep what is finished, and exit 130 or 143.
 
-Every handler the harness installs (the CLI's, the runner's ``Interrupt``, a sweep's) notes
-the signal here, so the exit code says which one came whatever caught it:
+Every handler the harness installs (the CLI's, the runner's ``Interrupt``, a sweep's) is
+installed here (:func:`handled`) and notes the signal, so the exit code says which one came
+whatever caught it:
 
 - :func:`note` records a received stop signal; :func:`exit_code` maps the latest to 130
   (SIGINT) or 143 (SIGTERM); :func:`received_since` tells a caller whether one came during
@@ -57,28 +58,52 @@ def exit_code(default: str = "SIGINT") -> int:
     return EXIT_CODES[_received[-1] if _received else default]
 
 
+_DEFAULTS = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+"""Python's own handling of each stop signal, before anyone installs a handler."""
+
+
+def _handler(react=None):
+    """The one stop-signal handler: notes the signal, then calls ``react(name)`` if given."""
+    def handler(signum, _frame):
+        name = note(signum)
+        if react is not None:
+            react(name)
+    return handler
+
+
 @contextlib.contextmanager
-def raising():
-    """Within: SIGINT and SIGTERM note themselves and raise KeyboardInterrupt (main thread only;
-    a signal whose handler someone else set is left alone). Restored after."""
+def handled(react=None, *, over_defaults_only: bool = False):
+    """Within: SIGINT and SIGTERM are noted (:func:`note`) and passed to ``react(name)``, which may
+    set a flag or raise; the handlers found are restored after. The one place the harness
+    installs stop-signal handlers for a scope (the CLI's :func:`raising`, a run's
+    ``runner.Interrupt``, a sweep's stop).
+
+    Main thread only (elsewhere Python cannot install handlers: the caller's stay). With
+    ``over_defaults_only``, a signal whose handler someone else set is left alone.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    defaults = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
     old = {}
-
-    def handler(signum, _frame):
-        note(signum)
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-
+    handler = _handler(react)
     for sig in STOP_SIGNALS:
-        if signal.getsignal(sig) is defaults[sig]:
+        if not over_defaults_only or signal.getsignal(sig) is _DEFAULTS[sig]:
             old[sig] = signal.signal(sig, handler)
     try:
         yield
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
+
+
+def _raise(name: str):
+    raise KeyboardInterrupt(name)
+
+
+def raising():
+    """Within: SIGINT and SIGTERM note themselves and raise KeyboardInterrupt (main thread only;
+    a signal whose handler someone else set is left alone). Restored after."""
+    return handled(_raise, over_defaults_only=True)
 
 
 def last() -> int:
@@ -92,7 +117,7 @@ def stop_workers_on_signal() -> None:
     global _latch_from
     _latch_from = 0
     for sig in STOP_SIGNALS:
-        signal.signal(sig, lambda signum, _frame: note(signum))
+        signal.signal(sig, _handler())
 
 
 @contextlib.contextmanager

@@ -85,7 +85,7 @@ def small_case(tmp_path_factory):
     results = []
     for key, (name, over) in runs.items():
         spec = plan.RunSpec(key, "nominal", "engine", name, over, key, "test")
-        r = plan._run_job(spec, 0.15, str(out))
+        r = plan.run_job(spec, 0.15, str(out))
         assert r["status"] == "completed", r["message"]
         results.append(r)
     return results

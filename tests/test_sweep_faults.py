@@ -172,7 +172,7 @@ def test_tls_with_certificates_in_dask_configuration_connects(tmp_path):
             dask.config.set({"distributed.comm.tls.ca-file": c, "distributed.comm.tls.client.cert": c,
                              "distributed.comm.tls.client.key": k}):
         assert cluster.scheduler_address.startswith("tls://")
-        ex = sweep._Dask(cluster.scheduler_address, timeout=10.0)
+        ex = sweep.DaskPool(cluster.scheduler_address, timeout=10.0)
         try:
             assert ex.client.scheduler_info()["address"] == cluster.scheduler_address
         finally:
@@ -404,14 +404,14 @@ def test_a_row_torn_by_a_kill_anywhere_in_the_file_is_run_again(finished, tmp_pa
     ('{"a": 1, 2', False),
 ])
 def test_what_counts_as_a_row_cut_short(text, torn):
-    assert sweeptable._torn(text) is torn
+    assert sweeptable.is_torn(text) is torn
 
 
 def test_every_prefix_of_a_written_row_counts_as_cut_short():
     row = {"index": 3, "key": "k", "x": 1.5e-05, "message": 'a "b" \\ é\n', "t_end": None, "v": [1, {"z": True}],
            "inf": float("inf"), "final": False}
     line = json.dumps(row)
-    assert [k for k in range(1, len(line)) if not sweeptable._torn(line[:k])] == []
+    assert [k for k in range(1, len(line)) if not sweeptable.is_torn(line[:k])] == []
 
 
 # --- 6, 7. workers and --out ---------------------------------------------------------------------------------

@@ -35,19 +35,21 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
 
 from el_harness.reproduce import claims, maps
-from el_harness import signals
+from el_harness import pools, signals
 from el_harness.status import Status
 
 BACKENDS = ("analytic", "engine-ode", "engine")
 CASES = ("nominal", "disturbed")
 FULL = {"duration": 10.0, "tf": (0.5, 1, 2, 3), "rtol": None, "atol": None, "period_horizon": 10.0}
 QUICK = {"duration": 2.0, "tf": (0.5, 1), "rtol": 1e-5, "atol": 1e-7, "period_horizon": 0.5}
+PRELOAD = ("el_harness.reproduce.plan", "el_harness.sim.runner")
+"""What the reproduction's workers run, imported once by the forkserver (``pools.process_pool``)."""
 PERIOD_SCENARIOS = ("arm-nfctsm", "arm-funnel-blr2018", "arm-funnel-bir2021", "car-nfctsm", "car-funnel-blr2018")
 PERIOD_HIGH = 1e-2
 MAP_BACKENDS = ("engine", "analytic")
@@ -129,7 +131,10 @@ def derived_metrics(result, sc) -> dict:
     return out
 
 
-def _run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
+def run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
+    """One of the reproduction's runs, as a pool job: its result as a picklable dict (status,
+    metrics with ``derived_metrics``, log path, final state), or status ``error`` and the
+    exception's message if it raised."""
     from el_harness.sim import runner, scenario
 
     t0 = time.perf_counter()
@@ -343,7 +348,7 @@ def _stopping_on_interrupt(pool):
     try:
         yield
     except KeyboardInterrupt:
-        workers = list((getattr(pool, "_processes", None) or {}).values())
+        workers = pools.processes(pool)
         signals.forward([p.pid for p in workers], signals.last())
         try:
             pool.shutdown(wait=True, cancel_futures=True)
@@ -365,7 +370,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     t0 = time.perf_counter()
     results, periods_out, acc = [], [], None
     figure_rows, agreement_rows, map_plan, map_wall = [], None, None, 0.0
-    with ProcessPoolExecutor(max_workers=workers, initializer=signals.stop_workers_on_signal) as pool, \
+    with pools.process_pool(workers, preload=PRELOAD) as pool, \
             _stopping_on_interrupt(pool):
         futs = {}
         # Longest jobs first so the two workers finish together.
@@ -373,7 +378,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
         for name in PERIOD_SCENARIOS:
             futs[pool.submit(_period_job, name, cfg["period_horizon"])] = ("period", name)
         for s in order:
-            futs[pool.submit(_run_job, s, cfg["duration"], str(logs))] = ("run", s)
+            futs[pool.submit(run_job, s, cfg["duration"], str(logs))] = ("run", s)
         futs[pool.submit(_accuracy_job)] = ("accuracy", None)
         for done, fut in enumerate(as_completed(futs), 1):
             kind, what = futs[fut]

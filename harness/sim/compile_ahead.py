@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
-import multiprocessing
 import os
 import time
 
@@ -55,9 +54,9 @@ def compile_scenarios(names: list[str] | None, backends: list[str], jobs: int | 
     jobs = max(1, min(jobs or os.cpu_count() or 1, len(todo)))
     t0 = time.perf_counter()
     lines = []
-    # forkserver: a fresh interpreter per worker, without this process's threads or state.
-    ctx = multiprocessing.get_context("forkserver")
-    with concurrent.futures.ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
+    from el_harness import pools
+
+    with pools.process_pool(jobs, stop_on_signal=False) as pool:  # a Ctrl-C ends a compile at once
         futures = [pool.submit(_one, name, b) for name, b in todo]
         for f in concurrent.futures.as_completed(futures):
             name, b, wall, compiled = f.result()

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import signal
 import time
 from pathlib import Path
 from typing import Callable, NamedTuple
@@ -114,22 +113,17 @@ class Interrupt:
 
     def __init__(self):
         self.flag = signals.latched()  # a pool worker told to stop: this run starts stopped
-        self._old = {}
+        self._scope = signals.handled(self._set)
 
     def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread
-                pass
+        self._scope.__enter__()
         return self
 
-    def _handle(self, signum, _frame):
-        self.flag = signals.note(signum)
+    def _set(self, name: str):
+        self.flag = name
 
     def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
+        self._scope.__exit__(None, None, None)
         return False
 
 

@@ -54,18 +54,12 @@ import concurrent.futures as cf
 import contextlib
 import dataclasses
 import math
-import multiprocessing
 import os
-import signal
 import threading
 import time
 from pathlib import Path
 
-from el_harness import signals
-
-signals.shield_forkserver()  # first: this module is the forkserver's preload (_Local), see there
-
-from el_harness import _numba_cache, safeout
+from el_harness import _numba_cache, pools, safeout, signals
 from el_harness.log import runlog
 from el_harness.numfmt import num
 from el_harness.sweep import spec as sweepspec, table as sweeptable  # noqa: E402
@@ -215,26 +209,22 @@ def plan(spec: sweepspec.SweepSpec, todo: list, workers: int, log_dir: Path) -> 
     return tasks
 
 
-class _Local:
-    """A process pool (forkserver where available: no threads or numba state are forked)."""
+PRELOAD = ("el_harness.sweep.execute", "el_harness.sim.batch_backend")
+"""What a sweep's workers run, imported once by the forkserver (``pools.process_pool``)."""
+
+
+class LocalPool:
+    """A sweep's local process pool (``pools.process_pool``)."""
 
     def __init__(self, workers: int):
-        methods = multiprocessing.get_all_start_methods()
-        ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods else "spawn")
-        if ctx.get_start_method() == "forkserver":
-            # importing el_harness.sweep.execute there also keeps the forkserver through a stop signal to the
-            # process group (signals.shield_forkserver)
-            ctx.set_forkserver_preload(["el_harness.sweep.execute", "el_harness.sim.batch_backend"])
         self.workers = workers
-        self._ctx = ctx
         self.pool = self._new()
 
     def _new(self):
         # A run in flight sees a stop signal through runner.Interrupt and stops at its next block;
         # outside a run the signal latches the worker, which then starts no further run (execute
         # returns ``interrupted`` rows for them), so a task it takes later costs nothing.
-        return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self._ctx,
-                                      initializer=signals.stop_workers_on_signal)
+        return pools.process_pool(self.workers, preload=PRELOAD)
 
     def submit(self, task):
         return self.pool.submit(execute, task)
@@ -243,20 +233,15 @@ class _Local:
         self.pool.shutdown(wait=False, cancel_futures=True)
         self.pool = self._new()
 
-    def _workers(self):
-        # concurrent.futures has no public handle on its processes; without them an
-        # interrupt could not reach runs in flight when only this process got the signal.
-        return list((getattr(self.pool, "_processes", None) or {}).values())
-
     def interrupt(self, signum: int):
         """Forwards the stop signal to the workers (first interrupt): runs in flight stop at their
         next block. Needed when only this process got it (``timeout``, ``kill PID``)."""
-        signals.forward([p.pid for p in self._workers()], signum)
+        signals.forward([p.pid for p in pools.processes(self.pool)], signum)
 
     def abandon(self):
         """Ends the worker processes now (second interrupt). SIGKILL: their stop handler only notes
         SIGTERM. Waited for, so that none outlives the sweep."""
-        workers = self._workers()
+        workers = pools.processes(self.pool)
         for p in workers:
             with contextlib.suppress(OSError, ValueError):
                 p.kill()
@@ -347,7 +332,7 @@ def _hello(address: str, connection_args: dict, timeout: float) -> None:
         raise InputError(f"{where} answered, but not as a Dask scheduler")
 
 
-class _Dask:
+class DaskPool:
     """A Dask cluster used as a concurrent.futures Executor (``Client.get_executor``)."""
 
     def __init__(self, address: str, timeout: float | None = None):
@@ -398,7 +383,7 @@ class _Stop:
 
     def __init__(self):
         self._mark = signals.mark()
-        self._old = {}
+        self._scope = None
         self.abandonable = False
 
     @property
@@ -407,27 +392,21 @@ class _Stop:
 
     def __enter__(self):
         self._mark = signals.mark()
-        for sig in signals.STOP_SIGNALS:
-            try:
-                self._old[sig] = signal.signal(sig, self._handle)
-            except ValueError:  # not the main thread: the caller's handlers stay
-                pass
+        self._scope = signals.handled(self._react)
+        self._scope.__enter__()
         return self
 
-    def _handle(self, signum, _frame):
-        before = len(signals.received_since(self._mark))
-        signals.note(signum)
-        if before == 1 and self.abandonable:
-            raise KeyboardInterrupt(signal.Signals(signum).name)
+    def _react(self, name: str):
+        if len(signals.received_since(self._mark)) == 2 and self.abandonable:  # the second, just noted
+            raise KeyboardInterrupt(name)
 
     def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-        self._old = {}
+        self._scope.__exit__(None, None, None)
+        self._scope = None
         return False
 
 
-def _warm_up(spec: sweepspec.SweepSpec, scenarios: list) -> None:
+def warm_up(spec: sweepspec.SweepSpec, scenarios: list) -> None:
     """Compiles (or loads) the backend's kernels once here, so that the workers load them from
     numba's cache instead of each compiling them at the same time."""
     import dataclasses as dc
@@ -579,7 +558,7 @@ def _run_locked(spec, out: Path, runs, scenarios, scheduler, n_local, progress, 
     stats = {"executed": 0}
     n_workers = None
     # The executor first: a scheduler that cannot be reached leaves OUT as it was.
-    ex = (_Dask(scheduler) if scheduler else _Local(n_local)) if todo else None
+    ex = (DaskPool(scheduler) if scheduler else LocalPool(n_local)) if todo else None
     try:
         moved = _open_out(spec, out, log_dir, res, bool(previous))
     except BaseException:
@@ -593,7 +572,7 @@ def _run_locked(spec, out: Path, runs, scenarios, scheduler, n_local, progress, 
             stop.abandonable = True
             try:
                 if not stop.flag:
-                    _warm_up(spec, scenarios)
+                    warm_up(spec, scenarios)
                 tasks = plan(spec, todo, ex.workers, log_dir)
                 with sweeptable.Appender(jsonl) as sink:
                     _drive(ex, tasks, sink, stop, len(todo), progress, stats)
