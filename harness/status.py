@@ -1,8 +1,8 @@
 """How a run ended: the one set of outcomes every backend, log, sweep row and exit code uses.
 
 A ``Status`` is a ``str`` (``enum.StrEnum``): JSON, CSV, f-strings and the logs' run records
-write its value (``"completed"``, ...), so a log or table written before this type existed
-reads and compares the same, and a plain string read back from one compares equal to it.
+write its value (``"completed"``, ...), so logs and tables hold plain strings, and a string
+read back from one compares equal to its member.
 """
 
 from __future__ import annotations

@@ -104,7 +104,8 @@ def log_times(t: np.ndarray) -> list[int]:
 
 def channel_format(topic: str, fields: Mapping[str, int]) -> "ChannelFormat":
     """The ``ChannelFormat`` of (topic, fields), made once per process: a sweep writes the same
-    few channels for every run, and building one (its JSON schema) was 0.2 ms each."""
+    few channels for every run, and building one (its JSON schema) costs more than a short
+    run's logging (docs/performance.md)."""
     return _channel_format(topic, tuple((k, int(w)) for k, w in fields.items()))
 
 

@@ -11,8 +11,8 @@ naming the file and, where known, the offset, record, channel and message; never
 read.
 
 Records are parsed with ``mcap.records`` (``mcap`` 1.6.0); messages inside a chunk are split
-by a local loop instead of ``mcap.reader``'s, which builds a record object and makes ~10
-calls per message (~4 µs; the 20 s, 1 kHz, 5-channel log has 100k messages). ``recover``
+by a local loop instead of ``mcap.reader``'s, which builds a record object and makes some
+ten calls per message: a long log has 10⁵ messages and more (docs/performance.md). ``recover``
 walks the records linearly like ``mcap``'s ``StreamReader`` and rewrites what survived with
 ``mcap.writer.Writer``.
 """
@@ -105,8 +105,8 @@ def read_summary(path) -> dict:
     """What a finished log holds, from its summary section and metadata records only.
 
     Reads the header, the footer, the summary section (CRC-checked; ~100 bytes per chunk) and
-    each metadata record through the metadata index; no chunk is read (1 GB log with 5000
-    chunks: ~5 ms, ``bench/log_bench.py``). Damage inside chunks goes unnoticed here (use
+    each metadata record through the metadata index; no chunk is read, so its cost does not
+    grow with the log's data (``bench/log_bench.py``). Damage inside chunks goes unnoticed here (use
     :func:`read_log`), and metadata records, which MCAP gives no CRC of their own, are only
     checked for structure: the data-section CRC that covers them needs the whole file.
 

@@ -56,8 +56,8 @@ MAP_BACKENDS = ("engine", "analytic")
 """Every map cell runs on the engine; the continuous-time reference runs the corners and the paper's point."""
 BATCH_MAP_RUNS = False
 """Engine map runs stepped together (``batch_backend.run_batch``) or one by one (``runner.run``).
-Same results bit for bit; one by one measured 2.0-2.2x faster per simulation step for the
-maps' NFCTSM runs on the arm and the car here (``bench/map_engine_bench.py``)."""
+Same results bit for bit; one by one is the faster for the maps' few long NFCTSM runs
+(``bench/map_engine_bench.py``; figures in docs/architecture.md)."""
 PHASE1_SHARE = 0.7
 """Part of the progress bar the first phase fills (the second's size is known only after the verdicts)."""
 

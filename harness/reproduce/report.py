@@ -96,7 +96,8 @@ def figure_groups(n: int) -> list[list[int]]:
 
 LEGEND_COLUMNS = 4
 PNG = {"compress_level": 1}
-"""zlib level 1, not 6: the 14 figures encode in 2.7 s instead of 4.4 s for 7 % more bytes."""
+"""zlib level 1, not 6: encoding dominates a figure's writing at level 6, for few bytes saved
+(docs/performance.md)."""
 
 
 def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
@@ -135,8 +136,8 @@ def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
     if handles:
         fig.legend(handles, labels, loc="lower center", ncol=min(LEGEND_COLUMNS, len(labels)), fontsize=7,
                    bbox_to_anchor=(0.5, 0.0))
-    # Fixed margins (the x label, then the legend's rows), not tight_layout: it measured every
-    # tick label of every axis twice and took half of the drawing time.
+    # Fixed margins (the x label, then the legend's rows), not tight_layout: it lays out every
+    # tick label of every axis twice, a large share of the drawing time (docs/performance.md).
     height = fig.get_figheight()
     fig.subplots_adjust(left=0.075, right=0.99, top=0.91, wspace=0.05, bottom=(0.55 + 0.17 * rows) / height)
     path = out_dir / fname

@@ -266,8 +266,8 @@ def pre_step(step, what, run, bound, fixed, state, work, ids, n_ids):
       ids, n_ids: the simulations to visit, ``ids[:n_ids]`` (at least those still running).
         Loading each index keeps LLVM from strength-reducing the ~40 per-simulation row
         addresses into induction variables, which it spilled to the stack and updated for
-        every simulation visited (``for s in range(nsim)`` was several times slower over
-        stopped simulations).
+        every simulation visited (a ``for s in range(nsim)`` loop is several times slower over
+        stopped simulations; docs/architecture.md).
     """
     running, status, done, warn0, t_before = run.running, run.status, run.done, run.warn0, run.t_before
     qpos, qvel, ctrl, applied, d_time, warning = bound.qpos, bound.qvel, bound.ctrl, bound.applied, bound.time, \
@@ -440,7 +440,7 @@ class Plants:
 
         The same text ``to_xml_string`` gives for the scaled tree (tested), built from a
         template of the tree with only the scaled masses left open: serializing the whole
-        tree took 3.7 ms per simulation, 3.7 s of a 26 s profiled 1000-run sweep of 0.1 s runs.
+        tree per simulation was a large share of a sweep of short runs (docs/performance.md).
         """
         if not self.scaled(s):
             return self.base.xml
@@ -494,9 +494,8 @@ def run_batch(scenarios: list[Scenario], *, log_files: list | None = None, nthre
       persistent: True keeps one MjData per simulation (``mujoco.batch``'s persistent
         mode); False, the default (as it is ``mujoco.batch``'s), steps every simulation's
         state rows on one MjData per thread. Same results bit for bit (tested on every
-        group of tests/test_batch_backend.py); non-persistent measured 2-9 %
-        faster per simulation step here (arm and car, Euler and RK4, nsim 256): no
-        per-simulation MjData competing for the cache.
+        group of tests/test_batch_backend.py); non-persistent is the faster (no
+        per-simulation MjData competing for the cache; docs/architecture.md).
 
     Returns:
       One RunResult per scenario, in order; ``wall_time`` is the batch's wall time divided by

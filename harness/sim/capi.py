@@ -1,6 +1,6 @@
 """MuJoCo's C functions callable from compiled (numba) loops, and raw views of MjData.
 
-The engine's per-step work is ~3–5 µs; a Python loop around it adds about as much again
+A Python loop around the engine's step adds about as much again as the step itself
 (attribute lookups, small numpy assignments). The harness's hot loops (cross-check states,
 closed-loop steps) therefore run inside numba functions that call ``mj_step``,
 ``mj_forward``, ``mj_inverse`` and ``mj_fullM`` directly through ctypes function pointers
@@ -14,9 +14,8 @@ for and where.
 
 ``engine_timers_off`` switches off MuJoCo's profiling timers for the harness's own runs:
 the Python bindings install a ``mjcb_time`` callback (a clock read at every stage of every
-step, for ``MjData.timer``), which measured 33 % of ``mujoco.batch`` stepping the two-link
-arm (2.18 → 1.46 µs per simulation step, ``bench/batch_bench.py``) and never changes a
-result. The harness reads no timer.
+step, for ``MjData.timer``), a large share of a small model's step (docs/architecture.md,
+``bench/batch_bench.py``) that never changes a result. The harness reads no timer.
 
 ``time_view`` gives a writable float64 view of ``mjData.time`` (MuJoCo's Python bindings
 expose it only as a Python float), so compiled loops can detect the engine's silent reset

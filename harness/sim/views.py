@@ -4,13 +4,11 @@ and ``head(a, s, n)``.
 In numba, ``a[s]`` and ``a[s, :n]`` build a new array that holds a reference on ``a``'s
 memory: an atomic increment when it is made and an atomic decrement when it dies. The
 batch backend's per-simulation pass takes some 30 such views per simulation step, and
-measured with ``perf`` those lock-prefixed instructions (``NRT_incref``/``NRT_decref``)
-were 11 % of the whole batched sweep (0.32 of the 0.77 µs per simulation step it cost over
-bare ``mujoco.batch``): more than the controller's arithmetic (0.21 µs).
+those lock-prefixed instructions (``NRT_incref``/``NRT_decref``) cost more than the
+controller's arithmetic (``perf``; figures in docs/architecture.md).
 
 The same holds for every array argument of an inlined kernel (``inline="always"``): each
-call increfs and decrefs them. In the one-by-one engine loop, borrowing took the cost over
-a compiled bare ``mj_step`` loop from 0.81 to 0.47 µs per step.
+call increfs and decrefs them, in the one-by-one engine loop as in the batch.
 
 These return the same views with no reference (a null ``meminfo``, as ``numba.carray``'s
 arrays have), so making and dropping one costs a test of a null pointer. They are borrowed:

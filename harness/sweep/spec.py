@@ -70,8 +70,8 @@ METRICS = ("max_abs_error", "final_abs_error", "overshoot", "settling_time", "pe
 DEFAULT_COLLECT = ("max_abs_error", "final_abs_error", "peak_abs_u", "control_energy", "settling_time",
                    "constraint.violations", "constraint.min_margin")
 DEFAULT_BATCH = 256
-"""Simulations per ``mujoco.batch`` (engine backend): Python's per-batch-step cost (~15 µs)
-is then ~2 % of a batch step of the arm (256 × ~2.5 µs)."""
+"""Simulations per ``mujoco.batch`` (engine backend): enough that Python's fixed cost per batch
+step is small against the batch's step (docs/performance.md)."""
 KEY_FORMAT = 2
 """What ``run_key`` hashes (1: the spec's own text, before the key covered the resolved scenario)."""
 MANAGED = {"simulation.duration": "duration", "logging.rate_hz": "log_rate_hz", "logging.enabled": None}

@@ -40,7 +40,7 @@ SPD_REASON = ("both sides fill M symmetric; asymmetry beyond the rounding of one
               "(eps × max|M|) is a bug, 100× margin; also requires min eigenvalue > 0")
 
 # Ṁ by a 5-point difference of the analytic M along q̇ with h = SKEW_STEP_RATE / rate, the
-# sampling's rate max q̇_half / q_half (2e-4 s on the paper's arm, as before). Its error bound:
+# sampling's rate max q̇_half / q_half (2e-4 s on the paper's arm). Its error bound:
 # rounding 2 × 1.5 × ROUNDING_EPS × eps × max|M| / h (the stencil's weights sum to 18/12, M
 # entries carry a few eps, N + Nᵀ doubles it) plus the truncation estimated by step doubling,
 # |Ṁ(2h) − Ṁ(h)| / 15 (5-point error ∝ h⁴), doubled. The tolerance is SKEW_MARGIN × that
@@ -52,7 +52,7 @@ SKEW_REASON = ("10 × the 5-point difference's own error bound: rounding 12 eps 
                "truncation by step doubling")
 
 # Power balance: d(T+V)/dt by a 5-point difference of MuJoCo's energy along (q̇, q̈) with
-# h = POWER_STEP_RATE / rate (1e-4 s on the paper's arm, as before), on a forced RK4 trajectory
+# h = POWER_STEP_RATE / rate (1e-4 s on the paper's arm), on a forced RK4 trajectory
 # of POWER_STEPS steps of dt = min(1e-3 s, POWER_DT_RATE / rate). Error bound: rounding
 # 1.5 × ROUNDING_EPS × eps × max|E| / h (|E| = |T| + |V|) plus the step-doubling truncation
 # estimate |D(2h) − D(h)| / 15, plus the sum's own rounding; tolerance POWER_MARGIN × that,
