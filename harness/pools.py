@@ -13,10 +13,16 @@ A pool whose workers stop on a signal (``stop_on_signal``, the default) starts e
 which keeps the forkserver alive through a stop signal to the process group
 (:func:`el_harness.signals.shield_forkserver`): otherwise the pool would lose track of workers
 that go on running.
+
+The forkserver and multiprocessing's resource tracker would end only once this process has
+exited (when their pipes from it close), a moment after it, as orphans for init to reap: a
+command that exits 143 would leave processes of its group behind. :func:`end_helpers` ends
+and reaps them as this process exits, so that nothing it started outlives it.
 """
 
 from __future__ import annotations
 
+import atexit
 import concurrent.futures as cf
 import multiprocessing
 
@@ -42,8 +48,39 @@ def process_pool(workers: int, *, preload: tuple[str, ...] = (), stop_on_signal:
     ctx = multiprocessing.get_context(START_METHOD)
     if START_METHOD == "forkserver":
         ctx.set_forkserver_preload([*(["el_harness.pools"] if stop_on_signal else []), *preload])
+    if not _AT_EXIT:
+        atexit.register(end_helpers)
+        _AT_EXIT.append(end_helpers)
     return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                   initializer=signals.stop_workers_on_signal if stop_on_signal else None)
+
+
+_AT_EXIT: list = []
+
+
+def end_helpers() -> bool:
+    """Ends multiprocessing's forkserver and resource tracker, if this process started them, and
+    waits for them (they are its children: reaped, no zombie left). Registered to run at exit
+    by the first :func:`process_pool`; later pools would start them again.
+
+    Only once no worker is left (``multiprocessing.active_children()`` empty: every pool shut
+    down and waited for, as the commands do before they exit): a worker still running holds the
+    resource tracker's pipe open, and the wait would last as long as it does. Then both end at
+    once: the forkserver when its pipe from here closes, the tracker when the last of its pipes
+    does. Returns whether they were ended (False: some worker still runs, they end after this
+    process as before). The standard library has no public call for this; its ``_stop`` (used by
+    its own tests) does exactly it.
+    """
+    import multiprocessing.forkserver as forkserver
+    import multiprocessing.resource_tracker as resource_tracker
+
+    if multiprocessing.active_children():
+        return False
+    for helper in (forkserver._forkserver, resource_tracker._resource_tracker):  # the forkserver first: it holds the tracker's pipe
+        stop = getattr(helper, "_stop", None)
+        if stop is not None:
+            stop()
+    return True
 
 
 def processes(pool: cf.ProcessPoolExecutor) -> list:

@@ -22,8 +22,9 @@ def live_in_session(sid: int) -> list[str]:
 
 
 def wait_until_gone(sid: int, timeout: float = 15.0) -> list[str]:
-    """What is left of a session once its leader exited; the forkserver and the resource tracker
-    end when their pipes from the leader close, a moment after it."""
+    """What is left of a session once its leader exited (``pools.end_helpers`` reaps the
+    forkserver and the resource tracker before it exits; a leader killed outright leaves them to
+    end a moment after it, when their pipes from it close)."""
     deadline = time.monotonic() + timeout
     while (left := live_in_session(sid)) and time.monotonic() < deadline:
         time.sleep(0.1)

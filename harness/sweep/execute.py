@@ -33,8 +33,8 @@ worker takes after the signal starts nothing; on Dask, tasks not yet started are
 running ones finish); the rows of finished runs are kept and the table and summary written as
 usual. The second abandons the runs in flight (their workers are killed: a worker's own stop
 handler would otherwise keep it running). Every worker has ended when the sweep returns, so the
-forkserver and multiprocessing's resource tracker, which end when their last user does, end
-with the command. Exit status 130 (SIGINT) or 143 (SIGTERM) when a run is left without its
+forkserver and multiprocessing's resource tracker end and are reaped as the command exits
+(``pools.end_helpers``). Exit status 130 (SIGINT) or 143 (SIGTERM) when a run is left without its
 final row; a signal that comes once every run has its row changes nothing (exit 0).
 
 OUT is locked for the sweep's life (``sweeptable.OutLock``): a second sweep into it refuses.
