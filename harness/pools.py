@@ -9,9 +9,12 @@ single-threaded server process that imported only the preload modules, so worker
 and, for the modules preloaded, without importing them again.
 
 A pool whose workers stop on a signal (``stop_on_signal``, the default) starts each worker with
-:func:`el_harness.signals.stop_workers_on_signal`, and its forkserver first imports this module,
-which keeps the forkserver alive through a stop signal to the process group
-(:func:`el_harness.signals.shield_forkserver`): otherwise the pool would lose track of workers
+:func:`el_harness.signals.stop_workers_on_signal`; the others with
+:func:`el_harness.signals.default_handling`. Every worker sets its own handling because a
+process has one forkserver, started by its first pool, and later pools share it whatever they
+ask: workers must not depend on which pool came first. For the same reason the forkserver always
+first imports this module, which keeps it alive through a stop signal to the process group
+(:func:`el_harness.signals.shield_forkserver`): otherwise a pool would lose track of workers
 that go on running.
 
 The forkserver and multiprocessing's resource tracker would end only once this process has
@@ -41,18 +44,20 @@ def process_pool(workers: int, *, preload: tuple[str, ...] = (), stop_on_signal:
       workers: number of processes.
       preload: modules the forkserver imports once for all workers (ignored by spawn).
       stop_on_signal: workers note SIGINT/SIGTERM and latch (``signals.stop_workers_on_signal``:
-        a run in flight stops at its next block, later runs start stopped) instead of dying,
-        and the forkserver is shielded from a stop signal to the process group. False: the
-        workers keep Python's default handling (``harness compile``: a Ctrl-C ends them).
+        a run in flight stops at its next block, later runs start stopped) instead of dying.
+        False: the workers get Python's default handling (``signals.default_handling``;
+        ``harness compile``: a Ctrl-C ends them).
     """
     ctx = multiprocessing.get_context(START_METHOD)
     if START_METHOD == "forkserver":
-        ctx.set_forkserver_preload([*(["el_harness.pools"] if stop_on_signal else []), *preload])
+        # Only the first pool's list counts (the forkserver is started once): always the shield.
+        ctx.set_forkserver_preload(["el_harness.pools", *preload])
     if not _AT_EXIT:
         atexit.register(end_helpers)
         _AT_EXIT.append(end_helpers)
     return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                  initializer=signals.stop_workers_on_signal if stop_on_signal else None)
+                                  initializer=signals.stop_workers_on_signal if stop_on_signal
+                                  else signals.default_handling)
 
 
 _AT_EXIT: list = []

@@ -14,9 +14,10 @@ whatever caught it:
   would end the process at once: no log finished, no child stopped, no row kept).
 - :func:`forward` passes a stop signal on to worker processes; :func:`stop_workers_on_signal`
   is a worker's initializer: a stop signal is noted, and every run that starts after it in
-  that process starts stopped (:func:`latched`), so a worker told to stop starts nothing new;
-  :func:`shield_forkserver` keeps multiprocessing's forkserver alive through a stop signal to
-  the process group, so that a pool does not lose track of its workers.
+  that process starts stopped (:func:`latched`), so a worker told to stop starts nothing new
+  (:func:`default_handling`: one that a stop signal ends); :func:`shield_forkserver` keeps
+  multiprocessing's forkserver alive through a stop signal to the process group, so that a
+  pool does not lose track of its workers.
 """
 
 from __future__ import annotations
@@ -120,6 +121,14 @@ def stop_workers_on_signal() -> None:
         signal.signal(sig, _handler())
 
 
+def default_handling() -> None:
+    """A pool worker's initializer where a stop signal should end it (``harness compile``):
+    Python's own handling of SIGINT (KeyboardInterrupt) and SIGTERM (death), whatever the
+    worker inherited from its forkserver (:func:`shield_forkserver` ignores both)."""
+    for sig, handler in _DEFAULTS.items():
+        signal.signal(sig, handler)
+
+
 @contextlib.contextmanager
 def command():
     """One command of the CLI: within, stop signals raise KeyboardInterrupt (:func:`raising`)
@@ -176,8 +185,8 @@ def shield_forkserver() -> None:
     are orphaned. The standard library ignores SIGINT there only once its preload imports are
     done: a Ctrl-C during them printed a KeyboardInterrupt traceback and ended it. Ignoring costs
     nothing: the forkserver ends when the process that started it does (its pipe from it closes).
-    Its workers inherit the dispositions until their initializer (``stop_workers_on_signal``)
-    installs theirs. Anywhere else, a no-op.
+    Its workers inherit the dispositions until their initializer (``stop_workers_on_signal`` or
+    ``default_handling``) installs theirs. Anywhere else, a no-op.
     """
     if in_forkserver():
         for sig in STOP_SIGNALS:

@@ -1,12 +1,60 @@
-"""el_harness.pools: one pool factory, whose helper processes end with the process."""
+"""el_harness.pools: one pool factory whose workers handle stop signals as asked whichever pool
+started the process's forkserver, and whose helper processes end with the process."""
 
 import os
+import signal
 import subprocess
 import sys
 
 import pytest
 
 from conftest import ROOT
+
+TESTS = os.path.dirname(os.path.abspath(__file__))
+
+
+def handling() -> dict:
+    """In a worker: how it handles each stop signal."""
+    def what(handler):
+        if handler in (signal.default_int_handler, signal.SIG_DFL):
+            return "default"
+        return "ignored" if handler == signal.SIG_IGN else "noted"
+    return {sig.name: what(signal.getsignal(sig)) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
+ORDERS = """
+import json, os, signal, sys
+sys.path.insert(0, sys.argv[1])
+from el_harness import pools
+from test_pools import handling
+out = []
+for stop in json.loads(sys.argv[2]):
+    with pools.process_pool(1, stop_on_signal=stop) as pool:
+        out.append(pool.submit(handling).result())
+        for pid in open(f"/proc/self/task/{os.getpid()}/children").read().split():
+            if "forkserver" in open(f"/proc/{pid}/cmdline").read():
+                ignored = int(open(f"/proc/{pid}/status").read().split("SigIgn:")[1].split()[0], 16)
+                out[-1]["forkserver ignores"] = [s.name for s in (signal.SIGINT, signal.SIGTERM) if ignored >> (s - 1) & 1]
+print(json.dumps(out))
+"""
+
+
+@pytest.mark.parametrize("first", [True, False], ids=["stopping-first", "default-first"])
+def test_workers_handle_signals_as_their_pool_asks_whichever_pool_came_first(first):
+    """One forkserver per process, started by the first pool with that pool's wishes: before,
+    a ``harness compile`` pool after a sweep's got workers that ignored Ctrl-C (the sweep's
+    shielded forkserver), and a sweep after a compile a forkserver that a group SIGTERM killed."""
+    import json
+
+    order = [first, not first]
+    proc = subprocess.run([sys.executable, "-c", ORDERS, TESTS, json.dumps(order)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    shield = {"forkserver ignores": ["SIGINT", "SIGTERM"]}
+    want = {True: {"SIGINT": "noted", "SIGTERM": "noted", **shield},
+            False: {"SIGINT": "default", "SIGTERM": "default", **shield}}
+    assert json.loads(proc.stdout) == [want[stop] for stop in order]
+
 
 EXITS = """
 import sys, time
