@@ -1,4 +1,5 @@
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -7,6 +8,16 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("MUJOCO_GL", "disable")
+
+
+def pytest_configure(config):
+    """The tests send SIGINT as a terminal's Ctrl-C would. A suite started as a background job
+    (``pytest ... &`` in a script, ``nohup``) has SIGINT ignored, and so would every command it
+    starts (an ignored signal stays ignored across exec, and Python then leaves it so, as a
+    background job should): the Ctrl-C tests would fail for want of a Ctrl-C. Python's default
+    here, which a child process gets back as the system default."""
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(autouse=True, scope="session")
