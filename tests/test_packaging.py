@@ -101,7 +101,7 @@ def test_a_project_with_its_own_models_and_controllers_packages(tmp_path):
 # docs/architecture.md, "Packages": each floor imports only from the floors below it.
 FLOORS = [{"cli", "__main__"}, {"reproduce", "sweep"}, {"replay", "foxglove"}, {"validate"}, {"sim"}, {"log"},
           {"models", "controllers"},
-          {"errors", "status", "inputs", "signals", "safeout", "plots", "numfmt", "progress", "_compiling", "_numba_cache", "_exports",
+          {"errors", "status", "inputs", "signals", "pools", "safeout", "plots", "numfmt", "progress", "_compiling", "_numba_cache", "_exports",
            "_tags", "plugins", ""}]
 
 
