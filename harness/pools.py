@@ -53,14 +53,23 @@ def process_pool(workers: int, *, preload: tuple[str, ...] = (), stop_on_signal:
         # Only the first pool's list counts (the forkserver is started once): always the shield.
         ctx.set_forkserver_preload(["el_harness.pools", *preload])
     if not _AT_EXIT:
-        atexit.register(end_helpers)
-        _AT_EXIT.append(end_helpers)
+        atexit.register(_at_exit)
+        _AT_EXIT.append(_at_exit)
     return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                   initializer=signals.stop_workers_on_signal if stop_on_signal
                                   else signals.default_handling)
 
 
 _AT_EXIT: list = []
+
+
+def _at_exit() -> None:
+    # Registered after the CLI's signals.quiet_exit, so run before it (exit hooks run last
+    # first): without this, a late stop signal (a second Ctrl-C, ``timeout`` as the command
+    # ends) would interrupt the wait for the helpers with a traceback after the command's
+    # summary. The command is done and its exit code set; a signal now changes nothing.
+    signals.ignore_from_now()
+    end_helpers()
 
 
 def end_helpers() -> bool:

@@ -209,13 +209,16 @@ def quiet_exit() -> None:
         return
     import atexit
 
-    def quiet():
-        for sig in STOP_SIGNALS:
-            with contextlib.suppress(ValueError, OSError):
-                signal.signal(sig, signal.SIG_IGN)
+    atexit.register(ignore_from_now)
+    _QUIET_EXIT.append(ignore_from_now)
 
-    atexit.register(quiet)
-    _QUIET_EXIT.append(quiet)
+
+def ignore_from_now() -> None:
+    """SIGINT and SIGTERM ignored from here on (main thread only; elsewhere nothing changes): for
+    exit hooks, once the command is done (:func:`quiet_exit`, ``pools.end_helpers``)."""
+    for sig in STOP_SIGNALS:
+        with contextlib.suppress(ValueError, OSError):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def forward(pids, signum: int = signal.SIGINT) -> None:
