@@ -1,8 +1,9 @@
 """Stop signals: SIGINT (Ctrl-C) and SIGTERM (what ``timeout`` and batch schedulers send) mean
 the same thing to every command: stop, keep what is finished, and exit 130 or 143.
 
-Every handler the harness installs (the CLI's, the runner's ``Interrupt``, a sweep's) notes
-the signal here, so the exit code says which one came whatever caught it:
+Every handler the harness installs (the CLI's, the runner's ``Interrupt``, a sweep's) is
+installed here (:func:`handled`) and notes the signal, so the exit code says which one came
+whatever caught it:
 
 - :func:`note` records a received stop signal; :func:`exit_code` maps the latest to 130
   (SIGINT) or 143 (SIGTERM); :func:`received_since` tells a caller whether one came during
@@ -13,9 +14,10 @@ the signal here, so the exit code says which one came whatever caught it:
   would end the process at once: no log finished, no child stopped, no row kept).
 - :func:`forward` passes a stop signal on to worker processes; :func:`stop_workers_on_signal`
   is a worker's initializer: a stop signal is noted, and every run that starts after it in
-  that process starts stopped (:func:`latched`), so a worker told to stop starts nothing new;
-  :func:`shield_forkserver` keeps multiprocessing's forkserver alive through a stop signal to
-  the process group, so that a pool does not lose track of its workers.
+  that process starts stopped (:func:`latched`), so a worker told to stop starts nothing new
+  (:func:`default_handling`: one that a stop signal ends); :func:`shield_forkserver` keeps
+  multiprocessing's forkserver alive through a stop signal to the process group, so that a
+  pool does not lose track of its workers.
 """
 
 from __future__ import annotations
@@ -57,28 +59,52 @@ def exit_code(default: str = "SIGINT") -> int:
     return EXIT_CODES[_received[-1] if _received else default]
 
 
+_DEFAULTS = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
+"""Python's own handling of each stop signal, before anyone installs a handler."""
+
+
+def _handler(react=None):
+    """The one stop-signal handler: notes the signal, then calls ``react(name)`` if given."""
+    def handler(signum, _frame):
+        name = note(signum)
+        if react is not None:
+            react(name)
+    return handler
+
+
 @contextlib.contextmanager
-def raising():
-    """Within: SIGINT and SIGTERM note themselves and raise KeyboardInterrupt (main thread only;
-    a signal whose handler someone else set is left alone). Restored after."""
+def handled(react=None, *, over_defaults_only: bool = False):
+    """Within: SIGINT and SIGTERM are noted (:func:`note`) and passed to ``react(name)``, which may
+    set a flag or raise; the handlers found are restored after. The one place the harness
+    installs stop-signal handlers for a scope (the CLI's :func:`raising`, a run's
+    ``runner.Interrupt``, a sweep's stop).
+
+    Main thread only (elsewhere Python cannot install handlers: the caller's stay). With
+    ``over_defaults_only``, a signal whose handler someone else set is left alone.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    defaults = {signal.SIGINT: signal.default_int_handler, signal.SIGTERM: signal.SIG_DFL}
     old = {}
-
-    def handler(signum, _frame):
-        note(signum)
-        raise KeyboardInterrupt(signal.Signals(signum).name)
-
+    handler = _handler(react)
     for sig in STOP_SIGNALS:
-        if signal.getsignal(sig) is defaults[sig]:
+        if not over_defaults_only or signal.getsignal(sig) is _DEFAULTS[sig]:
             old[sig] = signal.signal(sig, handler)
     try:
         yield
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
+
+
+def _raise(name: str):
+    raise KeyboardInterrupt(name)
+
+
+def raising():
+    """Within: SIGINT and SIGTERM note themselves and raise KeyboardInterrupt (main thread only;
+    a signal whose handler someone else set is left alone). Restored after."""
+    return handled(_raise, over_defaults_only=True)
 
 
 def last() -> int:
@@ -92,7 +118,15 @@ def stop_workers_on_signal() -> None:
     global _latch_from
     _latch_from = 0
     for sig in STOP_SIGNALS:
-        signal.signal(sig, lambda signum, _frame: note(signum))
+        signal.signal(sig, _handler())
+
+
+def default_handling() -> None:
+    """A pool worker's initializer where a stop signal should end it (``harness compile``):
+    Python's own handling of SIGINT (KeyboardInterrupt) and SIGTERM (death), whatever the
+    worker inherited from its forkserver (:func:`shield_forkserver` ignores both)."""
+    for sig, handler in _DEFAULTS.items():
+        signal.signal(sig, handler)
 
 
 @contextlib.contextmanager
@@ -151,8 +185,8 @@ def shield_forkserver() -> None:
     are orphaned. The standard library ignores SIGINT there only once its preload imports are
     done: a Ctrl-C during them printed a KeyboardInterrupt traceback and ended it. Ignoring costs
     nothing: the forkserver ends when the process that started it does (its pipe from it closes).
-    Its workers inherit the dispositions until their initializer (``stop_workers_on_signal``)
-    installs theirs. Anywhere else, a no-op.
+    Its workers inherit the dispositions until their initializer (``stop_workers_on_signal`` or
+    ``default_handling``) installs theirs. Anywhere else, a no-op.
     """
     if in_forkserver():
         for sig in STOP_SIGNALS:
@@ -175,13 +209,16 @@ def quiet_exit() -> None:
         return
     import atexit
 
-    def quiet():
-        for sig in STOP_SIGNALS:
-            with contextlib.suppress(ValueError, OSError):
-                signal.signal(sig, signal.SIG_IGN)
+    atexit.register(ignore_from_now)
+    _QUIET_EXIT.append(ignore_from_now)
 
-    atexit.register(quiet)
-    _QUIET_EXIT.append(quiet)
+
+def ignore_from_now() -> None:
+    """SIGINT and SIGTERM ignored from here on (main thread only; elsewhere nothing changes): for
+    exit hooks, once the command is done (:func:`quiet_exit`, ``pools.end_helpers``)."""
+    for sig in STOP_SIGNALS:
+        with contextlib.suppress(ValueError, OSError):
+            signal.signal(sig, signal.SIG_IGN)
 
 
 def forward(pids, signum: int = signal.SIGINT) -> None:

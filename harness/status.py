@@ -1,8 +1,8 @@
 """How a run ended: the one set of outcomes every backend, log, sweep row and exit code uses.
 
 A ``Status`` is a ``str`` (``enum.StrEnum``): JSON, CSV, f-strings and the logs' run records
-write its value (``"completed"``, ...), so a log or table written before this type existed
-reads and compares the same, and a plain string read back from one compares equal to it.
+write its value (``"completed"``, ...), so logs and tables hold plain strings, and a string
+read back from one compares equal to its member.
 """
 
 from __future__ import annotations
@@ -25,3 +25,10 @@ class Status(enum.StrEnum):
     ERROR = "error"
     """No result: the run raised (bad input, a law that raised); a sweep row or run record only."""
 
+
+
+SALVAGED = "salvaged"
+"""Not an outcome of a run: the status :func:`el_harness.log.recover` writes into a surviving
+run record whose data are not all there (the recorded outcome moves to ``recorded_status``).
+A plain string, not a ``Status``: a salvaged log is never a run's result, and
+``Status(SALVAGED)`` raises."""

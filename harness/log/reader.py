@@ -11,8 +11,8 @@ naming the file and, where known, the offset, record, channel and message; never
 read.
 
 Records are parsed with ``mcap.records`` (``mcap`` 1.6.0); messages inside a chunk are split
-by a local loop instead of ``mcap.reader``'s, which builds a record object and makes ~10
-calls per message (~4 µs; the 20 s, 1 kHz, 5-channel log has 100k messages). ``recover``
+by a local loop instead of ``mcap.reader``'s, which builds a record object and makes some
+ten calls per message: a long log has 10⁵ messages and more (docs/performance.md). ``recover``
 walks the records linearly like ``mcap``'s ``StreamReader`` and rewrites what survived with
 ``mcap.writer.Writer``.
 """
@@ -35,6 +35,7 @@ from mcap.records import (Attachment, AttachmentIndex, Channel, Chunk, ChunkInde
 
 from el_harness.errors import InputError, LogError
 from el_harness.inputs import short
+from el_harness.status import SALVAGED
 from el_harness.log.format import (DATA_END_SIZE, EVENT_SCHEMA_NAME, EVENTS_TOPIC, FOOTER_SIZE, MAGIC,
                                MESSAGE_ENCODING, MSG_HEADER, REC_HEADER, SCHEMA_ENCODING,
                                ChannelFormat, FormatError, attachment_crc_ok, chunk_data,
@@ -104,8 +105,8 @@ def read_summary(path) -> dict:
     """What a finished log holds, from its summary section and metadata records only.
 
     Reads the header, the footer, the summary section (CRC-checked; ~100 bytes per chunk) and
-    each metadata record through the metadata index; no chunk is read (1 GB log with 5000
-    chunks: ~5 ms, ``bench/log_bench.py``). Damage inside chunks goes unnoticed here (use
+    each metadata record through the metadata index; no chunk is read, so its cost does not
+    grow with the log's data (``bench/log_bench.py``). Damage inside chunks goes unnoticed here (use
     :func:`read_log`), and metadata records, which MCAP gives no CRC of their own, are only
     checked for structure: the data-section CRC that covers them needs the whole file.
 
@@ -181,8 +182,6 @@ def read_summary(path) -> dict:
 
 SALVAGE_RECORD = "salvage"
 """Metadata record :func:`recover` adds: what was kept, what is missing and why the walk stopped."""
-SALVAGED_STATUS = "salvaged"
-"""Run status :func:`recover` writes into a surviving ``run`` record when data are missing."""
 GAP_FACTOR = 1.5
 """A data channel has a gap where two kept messages are further apart than this many times its
 median spacing. Data channels are written at one fixed rate, so a lost chunk shows as a spacing
@@ -785,9 +784,9 @@ def _salvage(buf: bytes, pos: int, header: Header, stream) -> Salvage:
         if md.name == SALVAGE_RECORD:  # a salvaged log salvaged again: what was lost then stays said
             record["previous"] = _decoded(md)
         elif md is run_md and not result.data_complete and (run := _decoded(md)) is not None:
-            if run.get("status") != SALVAGED_STATUS:
+            if run.get("status") != SALVAGED:
                 run["recorded_status"] = run.get("status")
-                run["status"] = SALVAGED_STATUS
+                run["status"] = SALVAGED
             w.add_metadata(md.name, encode_metadata(run))
         else:
             w.add_metadata(md.name, md.metadata)

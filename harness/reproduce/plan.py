@@ -35,32 +35,31 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import as_completed
 from pathlib import Path
 
 import numpy as np
 
 from el_harness.reproduce import claims, maps
-from el_harness import signals
+from el_harness import pools, signals
+from el_harness.status import Status
 
 BACKENDS = ("analytic", "engine-ode", "engine")
 CASES = ("nominal", "disturbed")
 FULL = {"duration": 10.0, "tf": (0.5, 1, 2, 3), "rtol": None, "atol": None, "period_horizon": 10.0}
 QUICK = {"duration": 2.0, "tf": (0.5, 1), "rtol": 1e-5, "atol": 1e-7, "period_horizon": 0.5}
+PRELOAD = ("el_harness.reproduce.plan", "el_harness.sim.runner")
+"""What the reproduction's workers run, imported once by the forkserver (``pools.process_pool``)."""
 PERIOD_SCENARIOS = ("arm-nfctsm", "arm-funnel-blr2018", "arm-funnel-bir2021", "car-nfctsm", "car-funnel-blr2018")
 PERIOD_HIGH = 1e-2
 MAP_BACKENDS = ("engine", "analytic")
 """Every map cell runs on the engine; the continuous-time reference runs the corners and the paper's point."""
 BATCH_MAP_RUNS = False
 """Engine map runs stepped together (``batch_backend.run_batch``) or one by one (``runner.run``).
-Same results bit for bit; one by one measured 2.0-2.2x faster per simulation step for the
-maps' NFCTSM runs on the arm and the car here (``bench/map_engine_bench.py``). Why: each
-``Batch.step`` call costs ~4-5 µs before any simulation (the Python between the compiled pass
-and MuJoCo, the ids, the thread pool) and ~1.8 µs per simulation (its state row loaded into
-and saved from a shared MjData around mj_step), against ~1.5-1.8 µs per step for
-``run_block``, which calls mj_step from compiled code. A map's batch holds 4-5 runs of a model
-(3.7-4.0 µs per simulation step, bare ``Batch.step`` with timers off, arm, Euler, 5 µs); the
-fixed cost fades only at the sweeps' hundreds (1.8 µs at nsim 256), so no map grid gains."""
+Same results bit for bit; one by one is the faster for a map's few long NFCTSM runs: each
+``Batch.step`` call has a fixed cost before any simulation, which the 4-5 runs of a map's batch
+do not amortize (it fades only at a sweep's hundreds of simulations). Figures and their bench
+(``bench/map_engine_bench.py``): docs/performance.md."""
 PHASE1_SHARE = 0.7
 """Part of the progress bar the first phase fills (the second's size is known only after the verdicts)."""
 
@@ -134,7 +133,10 @@ def derived_metrics(result, sc) -> dict:
     return out
 
 
-def _run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
+def run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
+    """One of the reproduction's runs, as a pool job: its result as a picklable dict (status,
+    metrics with ``derived_metrics``, log path, final state), or status ``error`` and the
+    exception's message if it raised."""
     from el_harness.sim import runner, scenario
 
     t0 = time.perf_counter()
@@ -146,7 +148,7 @@ def _run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
                 "metrics": metrics, "log": r.log, "final_state": r.final_state, "error": None,
                 "tracking": _tracking(r), "wall": time.perf_counter() - t0}
     except Exception as exc:  # noqa: BLE001 - a run that could not be made is reported, not fatal here
-        return {"spec": dataclasses.asdict(spec), "status": "error", "message": f"{type(exc).__name__}: {exc}",
+        return {"spec": dataclasses.asdict(spec), "status": Status.ERROR, "message": f"{type(exc).__name__}: {exc}",
                 "metrics": None, "log": None, "error": str(exc), "wall": time.perf_counter() - t0}
 
 
@@ -177,7 +179,7 @@ def _map_row(item: MapItem, r, sc, t0: float) -> dict:
 
 
 def _map_error(item: MapItem, exc: Exception, t0: float) -> dict:
-    return {"key": item.key, "status": "error", "message": f"{type(exc).__name__}: {exc}", "metrics": None,
+    return {"key": item.key, "status": Status.ERROR, "message": f"{type(exc).__name__}: {exc}", "metrics": None,
             "log": None, "error": str(exc), "wall": time.perf_counter() - t0}
 
 
@@ -366,7 +368,7 @@ def _stopping_on_interrupt(pool):
     try:
         yield
     except KeyboardInterrupt:
-        workers = list((getattr(pool, "_processes", None) or {}).values())
+        workers = pools.processes(pool)
         signals.forward([p.pid for p in workers], signals.last())
         try:
             pool.shutdown(wait=True, cancel_futures=True)
@@ -388,7 +390,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     t0 = time.perf_counter()
     results, periods_out, acc, tracks = [], [], None, {}
     figure_rows, map_plan, map_wall = [], None, 0.0
-    with ProcessPoolExecutor(max_workers=workers, initializer=signals.stop_workers_on_signal) as pool, \
+    with pools.process_pool(workers, preload=PRELOAD) as pool, \
             _stopping_on_interrupt(pool):
         futs = {}
         # Longest jobs first so the two workers finish together.
@@ -396,7 +398,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
         for name in PERIOD_SCENARIOS:
             futs[pool.submit(_period_job, name, cfg["period_horizon"])] = ("period", name)
         for s in order:
-            futs[pool.submit(_run_job, s, cfg["duration"], str(logs))] = ("run", s)
+            futs[pool.submit(run_job, s, cfg["duration"], str(logs))] = ("run", s)
         futs[pool.submit(_accuracy_job)] = ("accuracy", None)
         for done, fut in enumerate(as_completed(futs), 1):
             kind, what = futs[fut]
@@ -450,7 +452,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     data["maps"] = [map_json(c, quick, map_plan) for c in todo]
     data["map_runs"] = {"made": len(map_plan.items), "reused": map_plan.reused, "worker_seconds": map_wall,
                         "failed": sorted(r["key"] + ": " + r["message"] for r in map_plan.results.values()
-                                         if r["status"] == "error")}
+                                         if r["status"] == Status.ERROR)}
     data["map_figures"] = report.map_figures(data, out_dir)
     data["wall_time"] = time.perf_counter() - t0
     data["phase_walls"] = {"runs": t1 - t0, "maps_figures_agreement": t2 - t1, "report": data["wall_time"] - (t2 - t0)}

@@ -70,8 +70,8 @@ METRICS = ("max_abs_error", "final_abs_error", "overshoot", "settling_time", "pe
 DEFAULT_COLLECT = ("max_abs_error", "final_abs_error", "peak_abs_u", "control_energy", "settling_time",
                    "constraint.violations", "constraint.min_margin")
 DEFAULT_BATCH = 256
-"""Simulations per ``mujoco.batch`` (engine backend): Python's per-batch-step cost (~15 µs)
-is then ~2 % of a batch step of the arm (256 × ~2.5 µs)."""
+"""Simulations per ``mujoco.batch`` (engine backend): enough that Python's fixed cost per batch
+step is small against the batch's step (docs/performance.md)."""
 KEY_FORMAT = 2
 """What ``run_key`` hashes (1: the spec's own text, before the key covered the resolved scenario)."""
 MANAGED = {"simulation.duration": "duration", "logging.rate_hz": "log_rate_hz", "logging.enabled": None}
@@ -236,7 +236,7 @@ def _bool(value, key: str) -> bool:
     return value
 
 
-def _log_spaced(values: list) -> bool:
+def log_spaced(values: list) -> bool:
     """Whether a grid reads as log-spaced: positive numbers whose logarithms are spaced more
     evenly than the numbers themselves (two values: a ratio of 100 or more)."""
     if len(values) < 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
@@ -282,7 +282,7 @@ def parse_param(key: str, table: Any) -> Param:
             raise InputError(f"{where}: empty grid (values = [])")
         if "num" in table:
             raise InputError(f"{where}: num goes with start/stop or random, not with values")
-        log = log or _log_spaced(values)
+        log = log or log_spaced(values)
     elif kind == "range":
         for k in ("start", "stop", "num"):
             if k not in table:
