@@ -37,8 +37,11 @@ def test_the_input_figure_shows_the_start_spike(spike_log, monkeypatch, tmp_path
     assert ax.collections, "no envelope drawn"
     top = max(np.nanmax(np.abs(c.get_paths()[0].vertices[:, 1])) for c in ax.collections)
     assert top == pytest.approx(peak, rel=1e-12)  # every control tick is in some row's window
-    lines_top = max(np.nanmax(np.abs(line.get_ydata())) for line in ax.lines)
-    assert lines_top < 1e-3 * peak
+    curves = [line for line in ax.lines if line.get_linestyle() != "None"]
+    assert max(np.nanmax(np.abs(line.get_ydata())) for line in curves) < 1e-3 * peak
+    # a spike's window is a sliver of the axis: a marker shows where it is
+    markers = [line for line in ax.lines if line.get_linestyle() == "None"]
+    assert len(markers) == 1 and abs(markers[0].get_ydata()[0]) == pytest.approx(peak, rel=1e-12)
 
 
 def test_the_error_figure_shades_the_peak_error_between_rows(spike_log, monkeypatch, tmp_path):
@@ -65,4 +68,4 @@ def test_a_log_without_extremes_draws_no_envelope(spike_log, monkeypatch, tmp_pa
     copy = tmp_path / "copy.mcap"  # a path the figures' log cache has not read
     copy.write_bytes(open(spike_log.log, "rb").read())
     fig = _drawn(monkeypatch, tmp_path, dataclasses.replace(spike_log, log=str(copy)), "fig04_part1_u1.png")
-    assert not fig.axes[0].collections
+    assert not fig.axes[0].collections and all(line.get_linestyle() != "None" for line in fig.axes[0].lines)

@@ -123,6 +123,7 @@ def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
     fname, fig_id, part, group, what, idx, ylabel = FIGURES[index]
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
     for ax, case in zip(axes, ("nominal", "disturbed")):
+        marked = False
         for k, (key, label) in enumerate(_keys(group, tf_values)):
             color = COLORS[k % len(COLORS)]
             for backend, lw, ls in (("analytic", 1.3, "-"), ("engine", 0.9, ":")):
@@ -134,6 +135,12 @@ def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
                 if env is not None:
                     ax.fill_between(env[0], env[1], env[2], color=color, alpha=0.18 if backend == "analytic" else 0.1,
                                     lw=0, step="pre")
+                    # The window of a spike is a sliver of a 10 s axis: its extreme gets a marker.
+                    k = int(np.argmax(np.abs(env[2]) if what == "e" else np.maximum(np.abs(env[1]), np.abs(env[2]))))
+                    top = env[2][k] if what == "e" or abs(env[2][k]) >= abs(env[1][k]) else env[1][k]
+                    ax.plot([env[0][k]], [top], ls="none", marker="v" if top < 0 else "^", ms=5, color=color,
+                            label="largest between rows" if not marked else None)
+                    marked = True
             if what == "e":
                 band = _series(by, key, case, "analytic", "rho", 0)
                 funnel = _series(by, key, case, "analytic", "psi", 0)
@@ -169,8 +176,8 @@ def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
             "caption": f"{fig_id} ({part}): {ylabel}; solid: analytic (continuous-time reference), "
                        f"dotted: MuJoCo engine; {scale}. Lines: the 1 kHz log rows; shaded: the range "
                        f"of the quantity between rows (every engine control tick, every solver step "
-                       f"of the reference), where the sub-millisecond start spike of the NFCTSM input "
-                       f"shows."}
+                       f"of the reference), with a marker at its largest value: the sub-millisecond "
+                       f"start spike of the NFCTSM input."}
 
 
 STATE_COLORS = {"held": "#7fc97f", "did not hold": "#f0777a", "stopped": "#bdbdbd", None: "#ffffff"}
