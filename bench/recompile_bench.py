@@ -26,10 +26,10 @@ from pathlib import Path
 import el_harness._numba_cache as nc
 edited = sys.argv[1]
 if edited:
-    files = dict(nc._snapshot())
+    files = dict(nc.snapshot())
     files[Path(edited)] = files[Path(edited)] + (b"\n<!-- edit -->\n" if edited.endswith(".xml") else b"\n# edit\n")
-    nc._snapshot = lambda: files
-    for f in (nc._modules, nc._closure, nc.closure_sha256):
+    nc.snapshot = lambda: files
+    for f in (nc.modules, nc.closure, nc.closure_sha256):
         f.cache_clear()
 warnings.simplefilter("ignore")
 from el_harness import _compiling

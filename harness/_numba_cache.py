@@ -38,7 +38,7 @@ _PACKAGES = {"harness": "el_harness", "models": "el_harness.models", "controller
 
 
 @functools.cache
-def _snapshot() -> dict[Path, bytes]:
+def snapshot() -> dict[Path, bytes]:
     """Every source file of ``_SOURCES`` (relative path -> bytes), read once per process, when
     the package is first imported: the code this process runs, even if the files are edited
     while it runs."""
@@ -56,7 +56,7 @@ def _snapshot() -> dict[Path, bytes]:
 def sources_sha256() -> str:
     """SHA-256 (hex) of the harness's sources: every file of ``_SOURCES``, names and bytes."""
     h = hashlib.sha256()
-    for rel, data in _snapshot().items():
+    for rel, data in snapshot().items():
         h.update(rel.as_posix().encode())
         h.update(data)
     return h.hexdigest()
@@ -73,9 +73,9 @@ def _module_name(rel: Path) -> str | None:
 
 
 @functools.cache
-def _modules() -> dict[str, Path]:
+def modules() -> dict[str, Path]:
     """Import name -> relative path of every Python source file."""
-    return {name: rel for rel in _snapshot() if (name := _module_name(rel)) is not None}
+    return {name: rel for rel in snapshot() if (name := _module_name(rel)) is not None}
 
 
 def module_of_file(path) -> str | None:
@@ -84,7 +84,7 @@ def module_of_file(path) -> str | None:
         rel = Path(path).resolve().relative_to(_ROOT)
     except ValueError:
         return None
-    return _module_name(rel) if rel in _snapshot() else None
+    return _module_name(rel) if rel in snapshot() else None
 
 
 _IMPORT = re.compile(r"^[ \t]*(?:from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]+(\([^)]*\)|[^\n#]*)|import[ \t]+([^\n#]*))",
@@ -94,7 +94,7 @@ _IMPORT = re.compile(r"^[ \t]*(?:from[ \t]+(\.*[\w.]*)[ \t]+import[ \t]+(\([^)]*
 def _imports(name: str, text: str) -> set[str]:
     """The harness modules a source file names in its import statements, anywhere in the file
     (a superset of what its compiled functions can reach: those read module globals only)."""
-    known = _modules()
+    known = modules()
     package = name if known[name].stem == "__init__" else name.rpartition(".")[0]
     found = set()
     text = text.replace("\\\n", " ")  # continuation lines
@@ -118,13 +118,13 @@ def _imports(name: str, text: str) -> set[str]:
 
 
 @functools.cache
-def _closure(name: str) -> tuple[str, ...]:
+def closure(name: str) -> tuple[str, ...]:
     """``name`` and every harness module it imports, transitively (sorted import names)."""
-    files, modules = _snapshot(), _modules()
+    files, mods = snapshot(), modules()
     seen, todo = {name}, [name]
     while todo:
         current = todo.pop()
-        for dep in _imports(current, files[modules[current]].decode("utf-8", "replace")):
+        for dep in _imports(current, files[mods[current]].decode("utf-8", "replace")):
             if dep not in seen:
                 seen.add(dep)
                 todo.append(dep)
@@ -133,15 +133,15 @@ def _closure(name: str) -> tuple[str, ...]:
 
 @functools.cache
 def closure_sha256(name: str) -> str:
-    """SHA-256 (hex) of the source closure of harness module ``name`` (``_closure``): names and
+    """SHA-256 (hex) of the source closure of harness module ``name`` (``closure``): names and
     bytes of its files, and of each MJCF file a model module among them names (a module may
     read constants from its MJCF at import, and a compiled kernel freezes module globals)."""
-    files, modules = _snapshot(), _modules()
-    if name not in modules:
+    files, mods = snapshot(), modules()
+    if name not in mods:
         return sources_sha256()  # not one of the source files (a module made at run time): all of them
     h = hashlib.sha256()
-    for mod in _closure(name):
-        rel = modules[mod]
+    for mod in closure(name):
+        rel = mods[mod]
         h.update(rel.as_posix().encode())
         h.update(files[rel])
         if rel.parts[0] == "models":
@@ -195,7 +195,7 @@ def _writable(path: Path) -> str | None:
     return None
 
 
-def _configure() -> None:
+def configure() -> None:
     sources_sha256()  # now, at the first import: the code this process runs
     chosen = os.environ.get("NUMBA_CACHE_DIR")
     if chosen is None:
@@ -226,4 +226,4 @@ def _configure() -> None:
         config.CACHE_LOCATOR_CLASSES = os.environ["NUMBA_CACHE_LOCATOR_CLASSES"]
 
 
-_configure()
+configure()

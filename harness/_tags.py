@@ -37,6 +37,13 @@ def tag_class(kind: str, name: str, source_sha256: str) -> type:
     return cls
 
 
+def forget(cls: type) -> None:
+    """Drops the tag class ``cls`` from this process, as a process that never made it (a new
+    process reading a cache entry compiled for it gets a placeholder, ``__getattr__``)."""
+    _LIVE.pop(cls.__name__, None)
+    globals().pop(cls.__name__, None)
+
+
 def __getattr__(name: str):
     if name.startswith("__") or not re.fullmatch(r"(plant|law)_\w+_[0-9a-f]{16}", name):
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

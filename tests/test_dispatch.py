@@ -110,7 +110,6 @@ def test_a_tag_class_from_an_old_cache_entry_reads_back_as_a_placeholder():
 
     live = _tags.tag_class("law", "x", "1" * 64)
     data = pickle.dumps(live)
-    del _tags._LIVE[live.__name__]
-    delattr(_tags, live.__name__)
+    _tags.forget(live)
     back = pickle.loads(data)
     assert back is not live and back.__name__ == live.__name__ and controllers.by_tag(back) is None

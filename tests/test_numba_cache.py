@@ -14,7 +14,7 @@ def test_an_unwritable_cache_folder_falls_back_with_one_note(tmp_path, monkeypat
     (seen as a user whose home and checkout are read-only)."""
     (tmp_path / "afile").write_text("")
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "afile" / "cache"))  # unwritable even for root
-    _numba_cache._configure()
+    _numba_cache.configure()
     chosen = os.environ["NUMBA_CACHE_DIR"]
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("harness: note: numba's cache folder") and chosen in err[0]
@@ -24,7 +24,7 @@ def test_an_unwritable_cache_folder_falls_back_with_one_note(tmp_path, monkeypat
 
 def test_a_writable_cache_folder_is_kept_without_a_word(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
-    _numba_cache._configure()
+    _numba_cache.configure()
     assert os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "cache") and not capsys.readouterr().err
 
 
@@ -71,11 +71,11 @@ def test_the_loops_closures_hold_no_plant_or_law():
     builtins = set(controllers.LAWS.values()) | {f"el_harness.models.{n}" for n in models.NAMES}
     assert {"el_harness.controllers.nfctsm", "el_harness.models.two_link_arm"} <= builtins
     for mod in BACKENDS:
-        closure = set(_numba_cache._closure(mod))
+        closure = set(_numba_cache.closure(mod))
         assert {mod, "el_harness.controllers.contract"} <= closure  # the bundles they all take
         assert not closure & builtins, (mod, closure & builtins)
     # while a law's own closure does hold what its kernel inlines (the band's ρ(t))
-    assert "el_harness.controllers.performance" in _numba_cache._closure("el_harness.controllers.nfctsm")
+    assert "el_harness.controllers.performance" in _numba_cache.closure("el_harness.controllers.nfctsm")
 
 
 def test_a_built_in_tag_carries_its_own_closure_hash():
@@ -90,23 +90,23 @@ def test_a_built_in_tag_carries_its_own_closure_hash():
 def fake_tree(monkeypatch):
     """A made-up source tree in place of the real one; the caches cleared before and after."""
     files = {}
-    caches = (_numba_cache._modules, _numba_cache._closure, _numba_cache.closure_sha256)
+    caches = (_numba_cache.modules, _numba_cache.closure, _numba_cache.closure_sha256)
 
     def clear():
         for c in caches:
             c.cache_clear()
 
     clear()
-    monkeypatch.setattr(_numba_cache, "_snapshot", lambda: files)
+    monkeypatch.setattr(_numba_cache, "snapshot", lambda: files)
     yield files
     monkeypatch.undo()
     clear()
 
 
 def _hashes(files):
-    for c in (_numba_cache._modules, _numba_cache._closure, _numba_cache.closure_sha256):
+    for c in (_numba_cache.modules, _numba_cache.closure, _numba_cache.closure_sha256):
         c.cache_clear()
-    return {m: _numba_cache.closure_sha256(m) for m in _numba_cache._modules()}
+    return {m: _numba_cache.closure_sha256(m) for m in _numba_cache.modules()}
 
 
 def test_a_closure_follows_every_import_form_and_nothing_else(fake_tree):
@@ -128,7 +128,7 @@ def test_a_closure_follows_every_import_form_and_nothing_else(fake_tree):
         Path("models/other.xml"): b"<mujoco/>",
         Path("controllers/__init__.py"): b"",
     })
-    assert set(_numba_cache._closure("el_harness.loop")) == {
+    assert set(_numba_cache.closure("el_harness.loop")) == {
         "el_harness.loop", "el_harness", "el_harness.helper", "el_harness.sub", "el_harness.sub.deep",
         "el_harness.rel", "el_harness.lazy", "el_harness.sub.other"}
     before, sources = _hashes(fake_tree), _numba_cache.sources_sha256.__wrapped__()
