@@ -196,6 +196,8 @@ def _writable(path: Path) -> str | None:
 
 
 def configure() -> None:
+    """Chooses numba's cache folder (``NUMBA_CACHE_DIR``, else under ``XDG_CACHE_HOME``; a
+    temporary one when that is not writable) and puts this module's locator first."""
     sources_sha256()  # now, at the first import: the code this process runs
     chosen = os.environ.get("NUMBA_CACHE_DIR")
     if chosen is None:
@@ -218,8 +220,9 @@ def configure() -> None:
         # numba read its configuration when it was imported, before this: a script that imports
         # numba first would have every kernel decorated from now on cache beside its source
         # (``__pycache__``), keyed on that one file's stamp (stale kernels, and entries of a
-        # former layout that no longer import), and without this module's locator. The compiler rereads the environment only when
-        # it compiles, after the decorations chose their cache folders.
+        # former layout that no longer import), and without this module's locator. The
+        # compiler rereads the environment only when it compiles, after the decorations chose
+        # their cache folders.
         from numba.core import config
 
         config.CACHE_DIR = chosen
