@@ -87,6 +87,14 @@ def run(root: Path, args: list[str], pattern: str, tmp: Path) -> float:
     return float(m.group(1))
 
 
+def extract(rev: str, dest: Path) -> Path:
+    """The tree of commit ``rev`` of this repository, unpacked into the new folder ``dest``."""
+    dest.mkdir()
+    archive = subprocess.run(["git", "archive", rev], cwd=HERE, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline", default="af7e435")
@@ -95,10 +103,7 @@ def main():
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
-        base = tmp / "baseline"
-        base.mkdir()
-        archive = subprocess.run(["git", "archive", args.baseline], cwd=HERE, capture_output=True, check=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(base)], input=archive, check=True)
+        base = extract(args.baseline, tmp / "baseline")
         script = tmp / "analytic.py"
         script.write_text(ANALYTIC)
         jobs = {

@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from ab_bench import BOOT, HERE, layout
+from ab_bench import BOOT, HERE, extract, layout
 
 
 def _children_cpu() -> float:
@@ -54,10 +54,7 @@ def main():
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
-        base = tmp / "baseline"
-        base.mkdir()
-        archive = subprocess.run(["git", "archive", args.baseline], cwd=HERE, capture_output=True, check=True).stdout
-        subprocess.run(["tar", "-x", "-C", str(base)], input=archive, check=True)
+        base = extract(args.baseline, tmp / "baseline")
         trees = {"this checkout": HERE, f"baseline {args.baseline}": base}
         if not args.no_warm_up:
             for root in trees.values():
