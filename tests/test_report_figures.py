@@ -69,3 +69,45 @@ def test_a_log_without_extremes_draws_no_envelope(spike_log, monkeypatch, tmp_pa
     copy.write_bytes(open(spike_log.log, "rb").read())
     fig = _drawn(monkeypatch, tmp_path, dataclasses.replace(spike_log, log=str(copy)), "fig04_part1_u1.png")
     assert not fig.axes[0].collections and all(line.get_linestyle() != "None" for line in fig.axes[0].lines)
+
+
+@pytest.mark.parametrize("backend", report.FIGURE_BACKENDS)
+def test_the_channels_a_run_passes_to_the_figures_are_its_log_bit_for_bit(backend, tmp_path):
+    """The figure jobs draw from the channels a run returns instead of decoding its log: they
+    must be the log's values exactly (a figure stays traceable to its log), and every field the
+    figures draw must be there."""
+    from el_harness.log import read_log, runlog
+
+    sc = dataclasses.replace(scenario.load("arm-nfctsm", ["simulation.rtol=1e-5", "simulation.atol=1e-7"]),
+                             duration=0.05)
+    res = runner.run(sc, backend, out_dir=tmp_path)
+    passed = report.figure_channels(runlog.channel_arrays(res.layout, res.records, backend))
+    logged = read_log(res.log, channels=list(report.FIGURE_FIELDS)).channels
+    assert passed.keys() == logged.keys()
+    for topic, fields in passed.items():
+        want = {k for k in logged[topic] if k == "t" or k.removeprefix("min_").removeprefix("max_")
+                in report.FIGURE_FIELDS[topic]}
+        assert fields.keys() == want, topic
+        for k, v in fields.items():
+            assert v.shape == logged[topic][k].shape and np.array_equal(v, logged[topic][k], equal_nan=True), (topic, k)
+            assert np.asarray(v).tobytes() == np.ascontiguousarray(logged[topic][k]).tobytes(), (topic, k)
+
+
+def test_a_figure_from_passed_channels_is_the_figure_from_the_log(spike_log, monkeypatch, tmp_path):
+    from el_harness.log import runlog
+
+    def ydata(fig):
+        return [np.asarray(line.get_ydata()) for line in fig.axes[0].lines] + \
+               [c.get_paths()[0].vertices for c in fig.axes[0].collections]
+
+    from_log = ydata(_drawn(monkeypatch, tmp_path, spike_log, "fig04_part1_u1.png"))
+    channels = report.figure_channels(runlog.channel_arrays(spike_log.layout, spike_log.records, "engine"))
+    data = {"config": {"tf": [1.0]},
+            "runs": [{"spec": {"key": "p1-tf1", "case": "nominal", "backend": "engine"}, "log": "/nonexistent.mcap",
+                      "channels": channels}]}
+    kept = []
+    monkeypatch.setattr(report.plt, "close", kept.append)
+    report.draw_figure(data, tmp_path, [f[0] for f in report.FIGURES].index("fig04_part1_u1.png"))
+    passed = ydata(kept[0])
+    assert len(passed) == len(from_log) > 0
+    assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(passed, from_log))

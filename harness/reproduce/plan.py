@@ -48,7 +48,7 @@ BACKENDS = ("analytic", "engine-ode", "engine")
 CASES = ("nominal", "disturbed")
 FULL = {"duration": 10.0, "tf": (0.5, 1, 2, 3), "rtol": None, "atol": None, "period_horizon": 10.0}
 QUICK = {"duration": 2.0, "tf": (0.5, 1), "rtol": 1e-5, "atol": 1e-7, "period_horizon": 0.5}
-PRELOAD = ("el_harness.reproduce.plan", "el_harness.sim.runner")
+PRELOAD = ("el_harness.reproduce.plan", "el_harness.reproduce.report", "el_harness.sim.runner")
 """What the reproduction's workers run, imported once by the forkserver (``pools.process_pool``)."""
 PERIOD_SCENARIOS = ("arm-nfctsm", "arm-funnel-blr2018", "arm-funnel-bir2021", "car-nfctsm", "car-funnel-blr2018")
 PERIOD_HIGH = 1e-2
@@ -101,6 +101,7 @@ def plan(quick: bool) -> list[RunSpec]:
 ALIASES = {"p2-nfctsm": "p1-tf1", "dev-corrected": "p1-tf1"}
 
 
+
 def derived_metrics(result, sc) -> dict:
     """Metrics the claims and their deciding quantities need beyond the runner's, from the rows
     the run logs (``result.records``, the 1 kHz log): the law's margin, energies from
@@ -137,6 +138,8 @@ def run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
     """One of the reproduction's runs, as a pool job: its result as a picklable dict (status,
     metrics with ``derived_metrics``, log path, final state), or status ``error`` and the
     exception's message if it raised."""
+    from el_harness.log import runlog
+    from el_harness.reproduce import report
     from el_harness.sim import runner, scenario
 
     t0 = time.perf_counter()
@@ -144,9 +147,12 @@ def run_job(spec: RunSpec, duration: float, out_dir: str) -> dict:
         sc = scenario.load(spec.scenario, list(spec.overrides), duration)
         r = runner.run(sc, spec.backend, out_dir=out_dir)
         metrics = {**r.metrics, **derived_metrics(r, sc)}
-        return {"spec": dataclasses.asdict(spec), "status": r.status, "message": r.message, "t_end": r.t_end,
-                "metrics": metrics, "log": r.log, "final_state": r.final_state, "error": None,
-                "tracking": _tracking(r), "wall": time.perf_counter() - t0}
+        out = {"spec": dataclasses.asdict(spec), "status": r.status, "message": r.message, "t_end": r.t_end,
+               "metrics": metrics, "log": r.log, "final_state": r.final_state, "error": None,
+               "tracking": _tracking(r), "wall": time.perf_counter() - t0}
+        if r.log and spec.backend in report.FIGURE_BACKENDS:
+            out["channels"] = report.figure_channels(runlog.channel_arrays(r.layout, r.records, spec.backend))
+        return out
     except Exception as exc:  # noqa: BLE001 - a run that could not be made is reported, not fatal here
         return {"spec": dataclasses.asdict(spec), "status": Status.ERROR, "message": f"{type(exc).__name__}: {exc}",
                 "metrics": None, "log": None, "error": str(exc), "wall": time.perf_counter() - t0}
@@ -420,9 +426,10 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
         from el_harness.reproduce import report
 
         futs = {}
-        slim = {"runs": [{"spec": r["spec"], "log": r["log"]} for r in results], "config": {"tf": list(cfg["tf"])}}
         for group in report.figure_groups(workers):
-            futs[pool.submit(_figure_job, slim, str(out_dir), group)] = "figure"
+            futs[pool.submit(_figure_job, report.figure_data(results, cfg["tf"], group), str(out_dir), group)] = "figure"
+        for r in results:
+            r.pop("channels", None)  # drawn from; not part of report.json
         agreement_rows = agreement(results, tracks)
         verdicts = evaluate_claims(results, cfg["tf"])
         todo = [v.claim for v in verdicts if v.verdict in (claims.FAILED, claims.CONDITIONAL)

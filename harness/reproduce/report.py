@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from el_harness.log import read_log  # noqa: E402
+from el_harness.reproduce.plan import ALIASES  # noqa: E402
 from el_harness.status import Status  # noqa: E402
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
@@ -22,9 +23,26 @@ E_FLOOR = 1e-14      # |e| axes are logarithmic; exact zeros are drawn at this f
 U_LINTHRESH = 10.0   # symmetric-log input axes: linear within ±10 N m (N)
 
 
+FIGURE_FIELDS = {"/tracking": ("e", "rho"), "/control": ("u",), "/internals": ("xi", "psi")}
+"""What the paper figures draw, per channel (each field with its ``min_``/``max_`` extremes)."""
+
+
 @functools.lru_cache(maxsize=256)
 def _load(path: str) -> dict:
-    return read_log(path, channels=["/tracking", "/control", "/internals"]).channels
+    return read_log(path, channels=list(FIGURE_FIELDS)).channels
+
+
+def figure_channels(channels: dict) -> dict:
+    """The part of a run's logged channels (topic -> {"t", field: array}, as ``read_log`` and
+    ``runlog.channel_arrays`` give them) the figures draw: handed to the figure jobs with the
+    run, so they need not decode the log (the same values bit for bit: the rows written to it)."""
+    out = {}
+    for topic, names in FIGURE_FIELDS.items():
+        ch = channels.get(topic)
+        if ch is not None:
+            out[topic] = {k: v for k, v in ch.items()
+                          if k == "t" or k.removeprefix("min_").removeprefix("max_") in names}
+    return out
 
 
 def _runs_by(data: dict) -> dict:
@@ -33,7 +51,7 @@ def _runs_by(data: dict) -> dict:
         s = r["spec"]
         by[(s["key"], s["case"], s["backend"])] = r
     by.update({(alias, c, b): by[(src, c, b)] for (src_key, c, b) in list(by)
-               for alias, src in (("p2-nfctsm", "p1-tf1"), ("dev-corrected", "p1-tf1")) if src_key == src})
+               for alias, src in ALIASES.items() if src_key == src})
     return by
 
 
@@ -43,7 +61,7 @@ def _series(by, key, case, backend, what, index, prefix=""):
     r = by.get((key, case, backend))
     if r is None or not r["log"]:
         return None
-    ch = _load(r["log"])
+    ch = r.get("channels") or _load(r["log"])
     topic, field = {"e": ("/tracking", "e"), "u": ("/control", "u"), "xi": ("/internals", "xi"),
                     "rho": ("/tracking", "rho"), "psi": ("/internals", "psi")}[what]
     field = prefix + field
@@ -110,6 +128,20 @@ def figure_groups(n: int) -> list[list[int]]:
     return parts if n > 1 else [parts[0] + parts[1]]
 
 
+FIGURE_BACKENDS = ("analytic", "engine")
+"""The backends the paper figures draw (the reference solid, the engine dotted)."""
+
+
+def figure_data(runs: list[dict], tf_values, indices: list[int]) -> dict:
+    """The ``data`` a figure job draws ``FIGURES[indices]`` from: spec, log and (where the run
+    returned them) ``channels`` of only the runs those figures show."""
+    keys = {key for k in indices for key, _ in _keys(FIGURES[k][3], tf_values)}
+    keys |= {src for alias, src in ALIASES.items() if alias in keys}
+    return {"config": {"tf": list(tf_values)},
+            "runs": [{k: r[k] for k in ("spec", "log", "channels") if k in r} for r in runs
+                     if r["spec"]["key"] in keys and r["spec"]["backend"] in FIGURE_BACKENDS]}
+
+
 LEGEND_COLUMNS = 4
 PNG = {"compress_level": 1}
 """zlib level 1, not 6: encoding dominates a figure's writing at level 6, for few bytes saved
@@ -117,7 +149,8 @@ PNG = {"compress_level": 1}
 
 
 def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
-    """Draws ``FIGURES[index]`` from the logs of ``data["runs"]`` (each ``spec`` and ``log``)."""
+    """Draws ``FIGURES[index]`` from the logs of ``data["runs"]`` (each ``spec`` and ``log``,
+    and the log's ``channels`` where the run passed them on: ``figure_channels``)."""
     by = _runs_by(data)
     tf_values = data["config"]["tf"]
     fname, fig_id, part, group, what, idx, ylabel = FIGURES[index]
