@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from mcap.reader import NonSeekingReader, make_reader
 
-from el_harness.log.format import ChannelFormat
+from el_harness.log.format import ChannelFormat, reference_encode
 from el_harness.log import read_log
 from log_helpers import CHANNELS, signal, write_run
 
@@ -23,12 +23,59 @@ from log_helpers import CHANNELS, signal, write_run
 def test_encoding_round_trips_any_float64(block):
     fmt = ChannelFormat("/x", {"a": 1, "b": 2})
     payloads = fmt.encode(block)
+    assert payloads == reference_encode(fmt, block)
     for p in payloads:
         json.loads(p.decode("ascii"), parse_constant=lambda c: pytest.fail(f"non-JSON token {c}"))
     back = fmt.decode(payloads)
     got = np.column_stack([back["t"], back["a"], back["b"]])
     assert np.array_equal(got, block, equal_nan=True)
     assert np.array_equal(np.signbit(got[~np.isnan(got)]), np.signbit(block[~np.isnan(block)]))
+
+
+SHAPES = {"t only": {}, "one": {"a": 1}, "state": {"q": 2, "qvel": 2},
+          "with bounds": {"q": 6, "min_q": 6, "max_q": 6}, "long names": {"theta_hat_of_the_law": 3, "S": 1}}
+
+
+def special_block(rows: int, columns: int, seed: int) -> np.ndarray:
+    """Random values of every scale with NaN (either sign), ±inf, ±0.0 and subnormals strewn in."""
+    rng = np.random.default_rng(seed)
+    block = rng.standard_normal((rows, columns)) * 10.0 ** rng.integers(-20, 21, (rows, columns))
+    specials = np.array([np.nan, -np.nan, np.inf, -np.inf, 0.0, -0.0, 5e-324, -2.225073858507201e-308,
+                         1e16, 1e-5, 0.0001, 1.7976931348623157e308, 1.0, 0.1])
+    where = rng.random((rows, columns)) < 0.2
+    block[where] = rng.choice(specials, where.sum())
+    return block
+
+
+@pytest.mark.parametrize("rows", [0, 1, 7, 2048, 5000])
+@pytest.mark.parametrize("shape", SHAPES, ids=str)
+def test_encode_writes_the_bytes_of_the_template_encoder(shape, rows):
+    """The compiled encoder against ``reference_encode`` (Python's repr through ``%``-templates,
+    the former encoder), byte for byte; 5000 rows span the reference's 2048-row templates."""
+    fmt = ChannelFormat("/x", SHAPES[shape])
+    block = special_block(rows, fmt.columns, seed=rows + fmt.columns)
+    got = fmt.encode(block)
+    assert len(got) == rows
+    assert got == reference_encode(fmt, block)
+    if rows:
+        wide = np.zeros((rows, 2 * fmt.columns), order="F")
+        wide[:, ::2] = block
+        assert fmt.encode(wide[:, ::2]) == got  # a view in neither C nor Fortran order
+
+
+def test_encode_comparison_catches_a_one_ulp_or_a_text_change():
+    """Negative control: one value a unit in the last place off, or one field's name changed,
+    is a mismatch of the comparison above."""
+    fmt = ChannelFormat("/x", SHAPES["state"])
+    block = special_block(50, fmt.columns, seed=1)
+    block[17, 3] = 0.3
+    want = reference_encode(fmt, block)
+    assert fmt.encode(block) == want
+    off = block.copy()
+    off[17, 3] = np.nextafter(0.3, 1.0)
+    assert [i for i, (a, b) in enumerate(zip(fmt.encode(off), want)) if a != b] == [17]
+    renamed = ChannelFormat("/x", {"q": 2, "qdot": 2})
+    assert all(a != b for a, b in zip(renamed.encode(block), want))
 
 
 def test_mcap_library_reads_the_same_messages(tmp_path):

@@ -129,20 +129,17 @@ class ChannelFormat:
         self.keys = frozenset(("t", *self.fields))
         self.schema_name = "el_harness" + topic.replace("/", ".")
         self.schema = json.dumps(channel_schema(topic, self.fields), indent=1).encode()
-        parts = ['"t":%s'] + [f'"{k}":[' + ",".join(["%s"] * w) + "]" for k, w in self.fields.items()]
-        self._row = "{" + ",".join(parts) + "}"
-        self._formats: dict[int, str] = {}
-
-    def _format(self, rows: int) -> str:
-        fmt = self._formats.get(rows)
-        if fmt is None:
-            if len(self._formats) > 8:
-                self._formats.clear()
-            fmt = self._formats[rows] = "\n".join([self._row] * rows)
-        return fmt
+        # The fixed text around the numbers: piece c before column c, the last after the last
+        # column (``{"t":`` <t> ``,"q":[`` <q0> ``,`` <q1> ``],"qvel":[`` ... ``]}``).
+        pieces = ['{"t":']
+        for f, (k, w) in enumerate(self.fields.items()):
+            pieces += [("]" if f else "") + f',"{k}":[', *[","] * (w - 1)]
+        pieces.append("]}" if self.fields else "}")
+        self._literals = np.frombuffer("".join(pieces).encode(), dtype=np.uint8).copy()
+        self._starts = np.cumsum([0] + [len(p.encode()) for p in pieces], dtype=np.int64)
 
     def encode(self, block: np.ndarray) -> list[bytes]:
-        """One JSON message per row.
+        """One JSON message per row, exactly the text of :func:`reference_encode`.
 
         Args:
             block: ``(n, 1 + sum(widths))`` float64, columns ``t`` then each field in order.
@@ -150,16 +147,16 @@ class ChannelFormat:
         Returns:
             ``n`` UTF-8 JSON texts; floats as ``repr``, NaN as ``null``, ±inf as ``±1e999``.
         """
-        out: list[bytes] = []
-        n, width = block.shape
-        finite = bool(np.isfinite(block).all())
-        for a in range(0, n, _ROWS_PER_FORMAT):
-            part = block[a:a + _ROWS_PER_FORMAT]
-            values = part.ravel().tolist()
-            if not finite:
-                values = [v if v - v == 0.0 else _NON_FINITE.get(v, "null") for v in values]
-            out += (self._format(part.shape[0]) % tuple(values)).encode().split(b"\n")
-        return out
+        # imported here: numba takes 0.3 s to import, which reading a log does without
+        from el_harness.log.float_text import MAX_NUMBER_BYTES, write_rows
+
+        block = np.ascontiguousarray(block, dtype=np.float64)
+        n = block.shape[0]
+        if n == 0:
+            return []
+        out = np.empty(n * (self._literals.size + self.columns * MAX_NUMBER_BYTES + 1), dtype=np.uint8)
+        end = write_rows(block, self._literals, self._starts, out)
+        return out[:end].tobytes().split(b"\n")
 
     def decode(self, payloads: list[bytes]) -> dict[str, np.ndarray]:
         """The inverse of :meth:`encode` for the messages of one channel, in order.
@@ -192,6 +189,24 @@ class ChannelFormat:
         for k, w in self.fields.items():
             out[k] = _numbers([r[k] for r in rows], (n, w), k, strict)
         return out
+
+
+def reference_encode(fmt: ChannelFormat, block: np.ndarray) -> list[bytes]:
+    """What :meth:`ChannelFormat.encode` writes, by Python's own ``repr`` (``%s`` of a float)
+    through a ``%``-template per row: the definition that ``tests/test_float_text.py`` and
+    ``bench/log_bench.py --encode`` hold the compiled encoder to; not used to write logs
+    (~0.5 µs per float, ~10× the compiled one's)."""
+    parts = ['"t":%s'] + [f'"{k}":[' + ",".join(["%s"] * w) + "]" for k, w in fmt.fields.items()]
+    row = "{" + ",".join(parts) + "}"
+    out: list[bytes] = []
+    finite = bool(np.isfinite(block).all())
+    for a in range(0, block.shape[0], _ROWS_PER_FORMAT):
+        part = block[a:a + _ROWS_PER_FORMAT]
+        values = part.ravel().tolist()
+        if not finite:
+            values = [v if v - v == 0.0 else _NON_FINITE.get(v, "null") for v in values]
+        out += ("\n".join([row] * part.shape[0]) % tuple(values)).encode().split(b"\n")
+    return out
 
 
 def channel_schema(topic: str, fields: Mapping[str, int]) -> dict:

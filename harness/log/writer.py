@@ -16,9 +16,9 @@ Errors: every failure is a :class:`~el_harness.errors.LogError` with one line na
 After an OS error (ENOSPC, EIO, ...) the writer writes nothing more, so the ``.partial`` file
 stays a byte prefix of a valid MCAP and ``recover`` can salvage it.
 
-Speed: one block of ``n`` samples costs one numpy stack, one ``%``-format of a precompiled
-template (floats as ``repr``) and one packed MCAP record per sample, appended to the
-library's chunk builder in bulk (``_append_messages``; falls back to
+Speed: one block of ``n`` samples costs one numpy stack, one compiled pass writing its JSON
+texts (floats as ``repr``, :mod:`el_harness.log.float_text`) and one packed MCAP record per
+sample, appended to the library's chunk builder in bulk (``_append_messages``; falls back to
 ``Writer.add_message`` on an mcap version other than the tested 1.6.0). Measured in
 ``bench/log_bench.py``.
 """
