@@ -11,8 +11,8 @@ layout is CPython's ``format_float_short`` (``Python/pystrtod.c``) for ``repr``:
 ``d1[.d2…dn]e±XX`` when ``decpt <= -4`` or ``decpt > 16``, else in fixed notation with ``.0``
 added when there is no fractional part (``1e-05``, ``0.0001``, ``123.0``, ``1e+16``).
 
-Python's repr costs ~0.5 µs per float of a simulation (17 digits), the larger part of a run's
-logging; this is ~20× faster (``bench/log_bench.py --encode``, docs/performance.md).
+Python's repr costs ~0.55 µs per float of a simulation (17 digits), the larger part of a run's
+logging; this is ~7× faster (``bench/encode_bench.py``, docs/performance.md).
 """
 
 from __future__ import annotations

@@ -194,8 +194,8 @@ class ChannelFormat:
 def reference_encode(fmt: ChannelFormat, block: np.ndarray) -> list[bytes]:
     """What :meth:`ChannelFormat.encode` writes, by Python's own ``repr`` (``%s`` of a float)
     through a ``%``-template per row: the definition that ``tests/test_float_text.py`` and
-    ``bench/log_bench.py --encode`` hold the compiled encoder to; not used to write logs
-    (~0.5 µs per float, ~10× the compiled one's)."""
+    ``bench/encode_bench.py`` hold the compiled encoder to; not used to write logs (~0.55 µs
+    per float, ~7× the compiled one's)."""
     parts = ['"t":%s'] + [f'"{k}":[' + ",".join(["%s"] * w) + "]" for k, w in fmt.fields.items()]
     row = "{" + ",".join(parts) + "}"
     out: list[bytes] = []
