@@ -12,7 +12,7 @@ Three figures, each before and after in the same process, with their ratio:
   each (numba caches loaded); "before" runs with ``encode`` swapped for the reference, the
   runs interleaved;
 * the compiled kernel's first use in a fresh numba cache folder (compiling), and in a second
-  process on that folder (loading it), each in its own process.
+  process on that folder (loading it), each in its own process after a first numba call.
 
     .venv/bin/python bench/encode_bench.py [--repeat 3]
 
@@ -72,6 +72,7 @@ def logged_run(out_dir: Path, reference: bool) -> tuple[float, float, Path]:
 _FIRST_USE = """
 import time, numpy as np, numba
 from el_harness.log.format import channel_format
+numba.njit(lambda x: x + 1)(1)  # numba's own first-call set-up, which a run has paid before it logs
 fmt = channel_format("/x", {"q": 2})
 start = time.perf_counter()
 fmt.encode(np.zeros((1, 3)))
@@ -80,6 +81,7 @@ print(time.perf_counter() - start)
 
 
 def first_use(cache: str) -> float:
+    """Seconds of a process's first ``encode`` with numba's cache folder at ``cache``."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache}
     out = subprocess.run([sys.executable, "-c", _FIRST_USE], env=env, check=True, capture_output=True, text=True)
     return float(out.stdout.split()[-1])
