@@ -47,21 +47,35 @@ def _one(name: str, backend: str) -> tuple[str, str, float, float]:
     return name, backend, time.perf_counter() - t0, _compiling.total() - c0
 
 
+def _log_encoder() -> tuple[str, str, float, float]:
+    """The log's compiled JSON encoder (``el_harness.log.float_text``), which a run compiles at its
+    first logged block, not before (the loops above run without a log)."""
+    import numpy as np
+
+    from el_harness import _compiling
+    from el_harness.log.format import channel_format
+
+    _compiling.whole_lines()
+    t0, c0 = time.perf_counter(), _compiling.total()
+    channel_format("/compile", {"x": 1}).encode(np.zeros((1, 2)))
+    return "the log encoder", "", time.perf_counter() - t0, _compiling.total() - c0
+
+
 def compile_scenarios(names: list[str] | None, backends: list[str], jobs: int | None = None) -> list[str]:
-    """Compiles the loops of ``names`` (default: every registered scenario) on ``backends``;
-    returns one line per (plant, law, backend) compiled or loaded."""
+    """Compiles the loops of ``names`` (default: every registered scenario) on ``backends``, and
+    the log encoder; returns one line per (plant, law, backend) compiled or loaded, and one for it."""
     todo = _pairs(names, backends)
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(todo)))
+    jobs = max(1, min(jobs or os.cpu_count() or 1, len(todo) + 1))
     t0 = time.perf_counter()
     lines = []
     from el_harness import pools
 
     with pools.process_pool(jobs, stop_on_signal=False) as pool:  # a Ctrl-C ends a compile at once
-        futures = [pool.submit(_one, name, b) for name, b in todo]
+        futures = [pool.submit(_one, name, b) for name, b in todo] + [pool.submit(_log_encoder)]
         for f in concurrent.futures.as_completed(futures):
             name, b, wall, compiled = f.result()
-            lines.append(f"{name} on {b}: ready in {wall:.1f} s ({compiled:.1f} s of it compiling)")
+            lines.append(f"{name}{' on ' + b if b else ''}: ready in {wall:.1f} s ({compiled:.1f} s of it compiling)")
     lines.sort()
-    lines.append(f"{len(todo)} (plant, law, backend) loops ready in {time.perf_counter() - t0:.1f} s "
+    lines.append(f"{len(todo)} (plant, law, backend) loops and the log encoder ready in {time.perf_counter() - t0:.1f} s "
                  f"with {jobs} process{'es' if jobs > 1 else ''}")
     return lines
