@@ -239,6 +239,12 @@ def _figure_job(data: dict, out_dir: str, indices: list[int]) -> list[dict]:
     return [report.draw_figure(data, Path(out_dir), k) for k in indices]
 
 
+def _map_figure_job(maps_out: list[dict], out_dir: str) -> list[dict]:
+    from el_harness.reproduce import report
+
+    return report.map_figures({"maps": maps_out}, Path(out_dir))
+
+
 def _config_key(backend: str, name: str, overrides, duration: float, memo: dict | None = None) -> str:
     """A run's identity: its backend and its resolved scenario (every default filled in).
     ``memo``: resolved scenarios by (name, overrides, duration), for a caller that asks for the
@@ -399,13 +405,14 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     with pools.process_pool(workers, preload=PRELOAD) as pool, \
             _stopping_on_interrupt(pool):
         futs = {}
-        # Longest jobs first so the two workers finish together.
+        # Longest jobs first (the bisections, the accuracy study, then the NFCTSM and engine
+        # runs) so that the workers finish together: the maps wait for the last run.
         order = sorted(specs, key=lambda s: (s.backend != "engine", "nfctsm" not in s.scenario))
         for name in PERIOD_SCENARIOS:
             futs[pool.submit(_period_job, name, cfg["period_horizon"])] = ("period", name)
+        futs[pool.submit(_accuracy_job)] = ("accuracy", None)
         for s in order:
             futs[pool.submit(run_job, s, cfg["duration"], str(logs))] = ("run", s)
-        futs[pool.submit(_accuracy_job)] = ("accuracy", None)
         for done, fut in enumerate(as_completed(futs), 1):
             kind, what = futs[fut]
             res = fut.result()
@@ -448,6 +455,10 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
                 figure_rows += res
             if progress:
                 progress(PHASE1_SHARE + (1 - PHASE1_SHARE) * done / len(futs))
+        # The map figures, drawn by the workers too (the maps' runs are all in).
+        maps_out = [map_json(c, quick, map_plan) for c in todo]
+        map_figure_rows = [row for fut in [pool.submit(_map_figure_job, maps_out[k::workers], str(out_dir))
+                                           for k in range(min(workers, len(maps_out)))] for row in fut.result()]
     t2 = time.perf_counter()
     data = {"quick": quick, "config": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()},
             "workers": workers, "runs": sorted(results, key=_run_sort),
@@ -456,11 +467,11 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     data["verdicts"] = [_verdict_json(v) for v in verdicts]
     data["agreement"] = agreement_rows
     data["figures"] = sorted(figure_rows, key=lambda f: [x[0] for x in report.FIGURES].index(f["file"]))
-    data["maps"] = [map_json(c, quick, map_plan) for c in todo]
+    data["maps"] = maps_out
     data["map_runs"] = {"made": len(map_plan.items), "reused": map_plan.reused, "worker_seconds": map_wall,
                         "failed": sorted(r["key"] + ": " + r["message"] for r in map_plan.results.values()
                                          if r["status"] == Status.ERROR)}
-    data["map_figures"] = report.map_figures(data, out_dir)
+    data["map_figures"] = sorted(map_figure_rows, key=lambda f: [m["claim"] for m in maps_out].index(f["claim"]))
     data["wall_time"] = time.perf_counter() - t0
     data["phase_walls"] = {"runs": t1 - t0, "maps_figures_agreement": t2 - t1, "report": data["wall_time"] - (t2 - t0)}
     (out_dir / "report.json").write_text(json.dumps(data, indent=2, default=_json_default))
