@@ -3,15 +3,17 @@
 One command runs every part on the ``analytic`` and ``engine-ode`` backends and on the
 ``engine`` backend at the control period each registered scenario holds, logs every run to
 MCAP, measures the largest stable control period per controller and scenario, runs the
-engine-accuracy study, redraws the paper's figures from the logs and writes ``report.md``
+engine-accuracy study, redraws the paper's figures from the logged rows (each run passes its
+figure channels back, the values its log holds) and writes ``report.md``
 and ``report.html`` with the claims table (``harness/reproduce/claims.py``): each claim's
 verdict, the quantity that decides it and, for a claim that did not hold everywhere, its
 condition maps (``harness/reproduce/maps.py``).
 
 Two phases in one process pool: first the runs above, the period bisections and the accuracy
 study; then, from the verdicts, the map runs of every claim that did not hold or held only
-under a condition (engine: every cell; ``analytic``: the corners and the paper's point), together with the paper figures and the backend agreement, which need only the first
-phase's logs. A map run whose resolved scenario equals a first-phase run's is not run again.
+under a condition (engine: every cell; ``analytic``: the corners and the paper's point),
+together with the paper figures, which need only the first phase's runs, and last the map
+figures. A map run whose resolved scenario equals a first-phase run's is not run again.
 
 Runs (nominal and disturbed case each; the scenario files state every choice):
 
