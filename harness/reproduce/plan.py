@@ -103,7 +103,6 @@ def plan(quick: bool) -> list[RunSpec]:
 ALIASES = {"p2-nfctsm": "p1-tf1", "dev-corrected": "p1-tf1"}
 
 
-
 def derived_metrics(result, sc) -> dict:
     """Metrics the claims and their deciding quantities need beyond the runner's, from the rows
     the run logs (``result.records``, the 1 kHz log): the law's margin, energies from
