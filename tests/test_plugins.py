@@ -5,6 +5,7 @@ on each backend, ``replay --verify`` and a small sweep. Neither is one of ``exam
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -222,6 +223,34 @@ def test_validate_checks_the_users_plant_three_ways(project):
     proc = harness(project, "validate", "--model", "slider.py", "--no-accuracy", "--samples", "200")
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
     assert "[engine-pinocchio]" in proc.stdout and "[twin-pinocchio]" in proc.stdout
+
+
+def test_validate_runs_the_accuracy_study_on_the_users_plant(project):
+    """The study integrates the twin one state at a time; the contract's ``terms`` is over a
+    batch (n, nv) and ``DRIFT_QPOS0`` optional: this plant has only the batch form and no
+    ``DRIFT_QPOS0`` (the study used to call terms on one unbatched state and read the name)."""
+    proc = harness(project, "validate", "--model", "slider.py", "--samples", "200", "--json")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-2000:]
+    (result,) = json.loads(proc.stdout)["models"].values()
+    acc = result["accuracy"]
+    assert acc["orders"]["Euler"]["order"] == pytest.approx(1.0, abs=0.3)
+    assert acc["orders"]["RK4"]["order"] == pytest.approx(4.0, abs=0.3)
+    assert acc["energy_drift"] == {}  # no DRIFT_QPOS0: no drift runs
+
+
+def test_a_plant_without_a_c_control_fails_the_skew_check_saying_so(project, tmp_path):
+    """``C_negative_control`` is optional in the contract; without it the skew identity has no
+    negative control, which fails the check (it cannot show it detects anything), in one line."""
+    bare = re.sub(r"\ndef C_negative_control\(.*?\n\n\n", "\n", textwrap.dedent(SLIDER_PY), flags=re.S)
+    assert "C_negative_control" not in bare and "def params_from_model" in bare
+    (project / "bare_slider.py").write_text(bare.replace('NAME = "', 'NAME = "bare_'))
+    proc = harness(project, "validate", "--model", "bare_slider.py", "--no-accuracy", "--samples", "200")
+    assert proc.returncode != 0, proc.stdout[-3000:]
+    # the twin's skew row (the Pinocchio section's own skew check builds its control itself)
+    skew = [line for line in proc.stdout.splitlines() if line.split()[:1] == ["skew"]]
+    assert "FAIL" in skew[0] and "defines no C_negative_control" in skew[0], skew
+    assert not [line for line in proc.stdout.splitlines() if " FAIL " in line and line.split()[:1] != ["skew"]]
+    assert "Traceback" not in proc.stderr
 
 
 def test_each_backend_runs_and_verifies(project, runs):

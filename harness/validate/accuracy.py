@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from el_harness.models import contract as model_contract
 from el_harness.numfmt import num
 from el_harness.sim import engine
 from el_harness.validate import checks
@@ -67,9 +68,9 @@ def _rhs_factory(plant: Plant, u_full: np.ndarray):
     nv = plant.nv
 
     def rhs(_t, x):
-        q, v = x[:nv], x[nv:]
-        M, c, g, p = terms(q, v, params)
-        return np.concatenate([v, np.linalg.solve(M, u_full - c - g + p)])
+        # ``terms`` is over a batch of states (the plant contract): a batch of one
+        M, c, g, p = (a[0] for a in terms(x[None, :nv], x[None, nv:], params))
+        return np.concatenate([x[nv:], np.linalg.solve(M, u_full - c - g + p)])
 
     return rhs
 
@@ -135,7 +136,7 @@ def energy_drift(plant: Plant, integrator: str) -> dict:
     model.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_ENERGY)
     model.dof_damping[:] = 0.0
     data = mujoco.MjData(model)
-    data.qpos[:] = plant.module.DRIFT_QPOS0
+    data.qpos[:] = model_contract.option(plant.module, "DRIFT_QPOS0")
     mujoco.mj_forward(model, data)
     E0 = data.energy.sum()
     before = engine.warning_counts(data)
@@ -178,7 +179,7 @@ def study(plant: Plant, seed: int = 0, ladder=LADDER, integrators=tuple(INTEGRAT
                                      REF_MARGIN * max(ref_err, 1e-15))
         orders[integ] = {"order": order, "points": npts}
     drift = {}
-    if plant.module.DRIFT_QPOS0 is not None:
+    if model_contract.option(plant.module, "DRIFT_QPOS0") is not None:  # optional in the contract
         drift = {integ: energy_drift(plant, integ) for integ in integrators}
     result = AccuracyResult(model=plant.name, hold=HOLD, duration=duration, ladder=tuple(ladder),
                             errors=errors, orders=orders, reference_error=ref_err, energy_drift=drift)

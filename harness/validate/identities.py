@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from el_harness.models import contract as model_contract
 from el_harness.numfmt import num
 from el_harness.sim import engine
 from el_harness.validate import checks
@@ -160,7 +161,8 @@ def check_skew(plant: Plant, s: EngineSamples) -> CheckResult:
     r = a / scale if scale > 0 else (0.0 if a == 0 else math.inf)
     # Control: C moved towards one with the same C q̇ that is not the Christoffel form, by
     # just enough to change |N + Nᵀ| by 2 × the detection threshold.
-    D = plant.module.C_negative_control(s.qpos, s.qvel, plant.params) - C
+    negative = model_contract.option(plant.module, "C_negative_control")  # optional in the contract
+    D = negative(s.qpos, s.qvel, plant.params) - C if negative is not None else np.zeros_like(C)
     sens = float(np.abs(_sym(2 * D)).max())
     unit = checks.units(plant.model)["M"] + "/s"
     if sens > 0 and scale > 0:
@@ -169,12 +171,14 @@ def check_skew(plant: Plant, s: EngineSamples) -> CheckResult:
         ca = float(np.abs(_sym(Mdot - 2 * Cbad)).max())
         cr = ca / scale
         same = float(np.abs(np.einsum("nij,nj->ni", Cbad - C, s.qvel)).max())
-        desc = (f"C moved by {num(delta)} × ({plant.module.C_CONTROL_DESCRIPTION} − C): "
+        what = model_contract.option(plant.module, "C_CONTROL_DESCRIPTION") or "the plant's C_negative_control"
+        desc = (f"C moved by {num(delta)} × ({what} − C): "
                 f"{num(checks.CONTROL_MULTIPLE)} × the detection threshold")
         failed = not cr <= tol
     else:
         ca = cr = same = 0.0
-        desc = "the control C equals C at these samples: no control"
+        desc = ("the plant module defines no C_negative_control: no control" if negative is None
+                else "the control C equals C at these samples: no control")
         failed = False
     control = Control(desc, ca, cr, failed=failed)
     derivation = (f"tolerance {num(threshold)} {unit} = {num(SKEW_MARGIN)} × (rounding {num(rounding)} "
