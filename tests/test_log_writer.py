@@ -80,6 +80,33 @@ def test_bulk_append_is_byte_identical_to_add_message(tmp_path, monkeypatch):
     assert fast.read_bytes() == slow.read_bytes()
 
 
+def _chunks(path):
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as f:
+        return [r for r in StreamReader(f, emit_chunks=True).records if isinstance(r, Chunk)]
+
+
+def test_chunks_are_compressed_at_the_chosen_zstd_level(tmp_path):
+    """mcap has no level setting: the level reaches the file through ``format._ZstdAtLevel``.
+    Each chunk's bytes are zstd of its content at ``ZSTD_LEVEL`` (deterministic for one
+    zstandard build), not at the library default, which gives other bytes on this data
+    (the check can fail)."""
+    import zstandard
+
+    path = tmp_path / "run.mcap"
+    write_run(path, n=2000, block=100)
+    chunks = _chunks(path)
+    assert chunks and all(c.compression == "zstd" for c in chunks)
+    for c in chunks:
+        content = zstandard.decompress(c.data, max_output_size=c.uncompressed_size)
+        assert c.data == zstandard.compress(content, level=logformat.ZSTD_LEVEL)
+    assert any(c.data != zstandard.compress(zstandard.decompress(c.data, max_output_size=c.uncompressed_size), level=3)
+               for c in chunks)
+    assert_prefix(read_log(path))
+
+
 # --- naming, crash, salvage -----------------------------------------------------------------
 
 def test_partial_name_while_writing(tmp_path):

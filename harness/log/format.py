@@ -37,7 +37,9 @@ import struct
 import zlib
 from collections.abc import Iterator, Mapping
 
+import mcap.writer
 import numpy as np
+import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile
 from mcap.opcode import Opcode
@@ -61,6 +63,25 @@ CHUNK_SIZE = 1 << 20
 by simulation time, normally close chunks earlier)."""
 COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4,
                 "none": CompressionType.NONE}
+ZSTD_LEVEL = 1
+"""zstd level of a log's chunks. mcap 1.6.0's writer has no level setting and compresses at
+zstandard's default, 3; on the JSON rows the harness logs, level 1 is faster to write, smaller
+and faster to read (``bench/log_compression_bench.py``; figures in docs/performance.md)."""
+
+
+class _ZstdAtLevel:
+    """What ``mcap.writer`` finds as its ``zstandard`` module: the writer's one use of it,
+    ``zstandard.compress(chunk)``, at :data:`ZSTD_LEVEL`. Installed when this module is
+    imported, so it holds for every mcap writer in the process (a level-1 chunk is read like
+    any other); ``tests/test_log_writer.py`` checks the level reaches the file."""
+
+    @staticmethod
+    def compress(data: bytes) -> bytes:
+        return zstandard.compress(data, level=ZSTD_LEVEL)
+
+
+if getattr(mcap.writer, "zstandard", None) is zstandard:
+    mcap.writer.zstandard = _ZstdAtLevel
 
 FIELD_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 TOPIC_NAME = re.compile(r"/[A-Za-z0-9_][A-Za-z0-9_/]*\Z")
