@@ -263,3 +263,38 @@ def test_tiny_map_with_the_rule_negated_is_the_complement(tiny_map):
     for backend in m["grids"]:
         a, b = maps.states(m["grids"][backend]), maps.states(mf["grids"][backend])
         assert b == [[comp[s] for s in row] for row in a]
+
+
+def test_the_parents_preparation_gives_the_map_plan_it_would_make():
+    """``plan.prepare_parent`` (run while the pool starts) resolves the first phase's runs a map
+    may reuse; a ``MapPlan`` given its memo is the one made without it, and makes no scenario
+    load for those runs again."""
+    from el_harness.reproduce import plan
+    from el_harness.sim import scenario
+
+    cfg = plan.QUICK
+    specs = plan.plan(True)
+    first = [{"spec": dataclasses.asdict(s), "metrics": {}} for s in specs]
+    todo = [c for c in claims.CLAIMS if c.condition_map is not None]
+    memo = plan.prepare_parent(specs, cfg)
+    reusable = {(s.scenario, s.overrides) for s in specs if s.backend in plan.MAP_BACKENDS and s.case == "nominal"}
+    assert len(memo) == len(reusable) > 0
+    loads = []
+    real = scenario.load
+
+    def counting(name, *args, **kw):
+        loads.append(name)
+        return real(name, *args, **kw)
+
+    try:
+        scenario.load = counting
+        with_memo = plan.MapPlan(todo, True, cfg, first, memo)
+        n_with = len(loads)
+        loads.clear()
+        without = plan.MapPlan(todo, True, cfg, first)
+    finally:
+        scenario.load = real
+    assert with_memo.first.keys() == without.first.keys() and with_memo.first
+    assert with_memo.where == without.where
+    assert with_memo.items == without.items
+    assert len(loads) - n_with == len(reusable)  # exactly the prepared loads were saved

@@ -37,7 +37,7 @@ import json
 import math
 import os
 import time
-from concurrent.futures import as_completed
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -288,11 +288,12 @@ class MapPlan:
     (``--quick``: the nominal runs at the paper's point) is used as it is.
     """
 
-    def __init__(self, todo: list, quick: bool, cfg: dict, first_phase: list[dict]):
+    def __init__(self, todo: list, quick: bool, cfg: dict, first_phase: list[dict], memo: dict | None = None):
+        """``memo``: resolved scenarios already made (``_config_key``'s), added to."""
         extra = tolerance_overrides(cfg)
         self.quick = quick
         self.first = {}
-        memo: dict = {}
+        memo = {} if memo is None else memo
         for r in first_phase:
             s = r["spec"]
             if r["metrics"] is not None and s["backend"] in MAP_BACKENDS and s["case"] == "nominal":
@@ -353,6 +354,21 @@ class MapPlan:
         return len(set(self.where.values()) & set(self.first))
 
 
+def prepare_parent(specs: list[RunSpec], cfg: dict) -> dict:
+    """What this process needs once the first phase is done, made while the pool starts (the
+    forkserver importing the workers' modules leaves this process idle): the report's modules
+    (matplotlib) and the scenario machinery imported, and the resolved scenario of every
+    first-phase run a map may reuse (``MapPlan``'s memo). Done then, the second phase's figures
+    are submitted as soon as the first phase ends, instead of the workers waiting on imports."""
+    from el_harness.reproduce import report  # noqa: F401 - the import is the point
+
+    memo: dict = {}
+    for s in specs:
+        if s.backend in MAP_BACKENDS and s.case == "nominal":
+            _config_key(s.backend, s.scenario, s.overrides, cfg["duration"], memo)
+    return memo
+
+
 def _period_job(name: str, horizon: float) -> dict:
     from el_harness.sim import periods, scenario
 
@@ -405,6 +421,10 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     figure_rows, map_plan, map_wall = [], None, 0.0
     with pools.process_pool(workers, preload=PRELOAD) as pool, \
             _stopping_on_interrupt(pool):
+        # Started before the first submit, which waits for the forkserver's imports.
+        prep_thread = ThreadPoolExecutor(1, thread_name_prefix="reproduce-prepare")
+        prepared = prep_thread.submit(prepare_parent, specs, cfg)
+        prep_thread.shutdown(wait=False)
         futs = {}
         # Longest jobs first (the bisections, the accuracy study, then the NFCTSM and engine
         # runs) so that the workers finish together: the maps wait for the last run.
@@ -431,6 +451,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
         # workers draw while this process makes the agreement table (from the runs' logged e,
         # returned with them) and plans the maps of the claims that did not hold everywhere.
         t1 = time.perf_counter()
+        memo = prepared.result()
         from el_harness.reproduce import report
 
         futs = {}
@@ -442,7 +463,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
         verdicts = evaluate_claims(results, cfg["tf"])
         todo = [v.claim for v in verdicts if v.verdict in (claims.FAILED, claims.CONDITIONAL)
                 and v.claim.condition_map is not None]
-        map_plan = MapPlan(todo, quick, cfg, results)
+        map_plan = MapPlan(todo, quick, cfg, results, memo)
         map_logs.mkdir(exist_ok=True)
         for fn, arg, _ in map_plan.jobs(workers):
             futs[pool.submit(fn, arg, str(map_logs))] = "map"
