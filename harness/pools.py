@@ -28,6 +28,7 @@ from __future__ import annotations
 import atexit
 import concurrent.futures as cf
 import multiprocessing
+import multiprocessing.forkserver
 
 from el_harness import signals
 
@@ -52,6 +53,9 @@ def process_pool(workers: int, *, preload: tuple[str, ...] = (), stop_on_signal:
     if START_METHOD == "forkserver":
         # Only the first pool's list counts (the forkserver is started once): always the shield.
         ctx.set_forkserver_preload(["el_harness.pools", *preload])
+        # Started now, not at the first submit: its imports then overlap whatever the caller
+        # does before submitting (the reproduction prepares its second phase meanwhile).
+        multiprocessing.forkserver.ensure_running()
     if not _AT_EXIT:
         atexit.register(_at_exit)
         _AT_EXIT.append(_at_exit)

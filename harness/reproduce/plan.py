@@ -421,7 +421,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     figure_rows, map_plan, map_wall = [], None, 0.0
     with pools.process_pool(workers, preload=PRELOAD) as pool, \
             _stopping_on_interrupt(pool):
-        # Started before the first submit, which waits for the forkserver's imports.
+        # While the forkserver imports the workers' modules (the first submit waits for them).
         prep_thread = ThreadPoolExecutor(1, thread_name_prefix="reproduce-prepare")
         prepared = prep_thread.submit(prepare_parent, specs, cfg)
         prep_thread.shutdown(wait=False)
