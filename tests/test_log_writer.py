@@ -80,6 +80,36 @@ def test_bulk_append_is_byte_identical_to_add_message(tmp_path, monkeypatch):
     assert fast.read_bytes() == slow.read_bytes()
 
 
+def test_write_block_is_write_with_the_block_laid_out(tmp_path):
+    """``write_block`` (the runner's path) writes the bytes ``write`` does from the same values,
+    chunks closing inside blocks included, and refuses what ``write`` refuses."""
+    rng = np.random.default_rng(3)
+    n = 1500
+    t = np.arange(n) * DT
+    q, qvel = rng.standard_normal((n, 2)), rng.standard_normal((n, 2)) * 1e-300
+    q[5, 1], qvel[7, 0] = np.nan, -np.inf
+    paths = {}
+    for how in ("write", "write_block"):
+        paths[how] = tmp_path / f"{how}.mcap"
+        with RunLogWriter(paths[how], flush_interval=0.25) as w:
+            w.add_channel("/state", {"q": 2, "qvel": 2})
+            for a in range(0, n, 160):
+                b = a + 160
+                if how == "write":
+                    w.write("/state", t[a:b], q=q[a:b], qvel=qvel[a:b])
+                else:
+                    w.write_block("/state", np.column_stack([t[a:b], q[a:b], qvel[a:b]]))
+    assert read_summary(paths["write"])["chunk_count"] > 3
+    assert paths["write"].read_bytes() == paths["write_block"].read_bytes()
+    with RunLogWriter(tmp_path / "bad.mcap") as w:
+        w.add_channel("/state", {"q": 2})
+        for bad in ([[0.0, 1.0]], [0.0, 1.0, 2.0], [[-1.0, 0.0, 0.0]], [[np.nan, 0.0, 0.0]], [["a", 0.0, 0.0]]):
+            with pytest.raises(LogError, match="bad block"):
+                w.write_block("/state", bad)
+        with pytest.raises(LogError, match="no channel"):
+            w.write_block("/nope", [[0.0, 0.0, 0.0]])
+
+
 def _chunks(path):
     from mcap.records import Chunk
     from mcap.stream_reader import StreamReader

@@ -144,6 +144,22 @@ def channel_mapping(layout: Layout, backend: str) -> dict:
     return mapping
 
 
+def channel_columns(layout: Layout, backend: str) -> dict[str, np.ndarray]:
+    """topic -> the runner-row columns of its messages, in message order (t, then each field):
+    ``records[:, columns]`` is the block ``RunLogWriter.write_block`` takes, the one ``write``
+    would assemble from ``channel_arrays``' fields (one gather instead of a split and a copy
+    per field)."""
+    cols = layout.columns()
+    every = range(layout.width)
+    out = {}
+    for topic, fields in channel_mapping(layout, backend).items():
+        picked = [0]
+        for c, sub in fields.values():
+            picked += every[cols[c]][sub] if sub is not None else every[cols[c]]
+        out[topic] = np.array(picked, dtype=np.intp)
+    return out
+
+
 def channel_arrays(layout: Layout, records: np.ndarray, backend: str) -> dict:
     """The logged channels of a block of runner rows: topic -> {"t", field: (n, width)}."""
     cols = layout.columns()
@@ -169,6 +185,7 @@ class RunLog:
         self.cols = layout.columns()
         self.mapping = channel_mapping(layout, backend)
         self.counts = {topic: 0 for topic in self.mapping}
+        self.gather = channel_columns(layout, backend)
         self.writer = RunLogWriter(path, flush_interval=FLUSH_INTERVAL)
         for topic, fields in self.mapping.items():
             self.writer.add_channel(topic, {f: self._width(c, sub) for f, (c, sub) in fields.items()})
@@ -213,10 +230,9 @@ class RunLog:
         return len(range(n)[sub]) if sub is not None else n
 
     def rows(self, block: np.ndarray) -> None:
-        for topic, arrays in channel_arrays(self.layout, block, self.backend).items():
-            t = arrays.pop("t")
-            self.writer.write(topic, t, **arrays)
-            self.counts[topic] += len(t)
+        for topic, columns in self.gather.items():
+            self.writer.write_block(topic, block[:, columns])
+            self.counts[topic] += block.shape[0]
 
     def finish(self, result) -> Path:
         for ev in result.events:

@@ -274,8 +274,37 @@ class RunLogWriter:
                 col += w
         except (ValueError, TypeError) as e:
             raise LogError(f"{self.path}: bad block for {topic}: {e}") from None
+        self._write(topic, ch, block)
+
+    def write_block(self, topic: str, block: np.ndarray) -> None:
+        """Appends a block already laid out as the channel's messages: what :meth:`write`
+        assembles from its arguments, the same checks and the same bytes.
+
+        Args:
+            topic: a channel declared with :meth:`add_channel`.
+            block: ``(n, 1 + sum(widths))`` float64: the times ``t`` (s), then each declared
+                field's columns in declaration order.
+
+        Raises:
+            LogError: unknown topic, wrong shape, bad times, or an OS error while writing.
+        """
+        ch = self._channels.get(topic)
+        if ch is None:
+            raise LogError(f"{self.path}: no channel {topic!r} declared (add_channel first)")
+        try:
+            block = np.asarray(block, dtype=np.float64)
+        except (ValueError, TypeError) as e:
+            raise LogError(f"{self.path}: bad block for {topic}: {e}") from None
+        if block.ndim != 2 or block.shape[1] != ch.format.columns:
+            raise LogError(f"{self.path}: bad block for {topic}: shape {block.shape}, want (n, {ch.format.columns})")
+        self._write(topic, ch, block)
+
+    def _write(self, topic: str, ch: _Channel, block: np.ndarray) -> None:
+        fmt = ch.format
+        n = block.shape[0]
         if n == 0:
             return
+        t = block[:, 0]
         if not (np.isfinite(t).all() and t.min() >= 0.0 and t.max() < _MAX_T):
             raise LogError(f"{self.path}: bad block for {topic}: t must be finite and in [0, 1.8e10) s")
         lts = log_times(t)
