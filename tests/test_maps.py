@@ -298,3 +298,6 @@ def test_the_parents_preparation_gives_the_map_plan_it_would_make():
     assert with_memo.where == without.where
     assert with_memo.items == without.items
     assert len(loads) - n_with == len(reusable)  # exactly the prepared loads were saved
+    # A scenario that does not load is its run's error to report (a row), not the preparation's.
+    broken = dataclasses.replace(specs[0], scenario="no-such-scenario", backend="engine", case="nominal")
+    assert plan.prepare_parent([broken, *specs], cfg) == plan.prepare_parent(specs, cfg)

@@ -365,7 +365,10 @@ def prepare_parent(specs: list[RunSpec], cfg: dict) -> dict:
     memo: dict = {}
     for s in specs:
         if s.backend in MAP_BACKENDS and s.case == "nominal":
-            _config_key(s.backend, s.scenario, s.overrides, cfg["duration"], memo)
+            try:
+                _config_key(s.backend, s.scenario, s.overrides, cfg["duration"], memo)
+            except Exception:  # noqa: BLE001 - the run's own job reports it, and a map never reuses it
+                pass
     return memo
 
 
