@@ -38,6 +38,11 @@ def whole_lines() -> None:
     _state["whole_lines"] = True
 
 
+def says_whole_lines() -> bool:
+    """Whether this process says its compiles in whole lines (:func:`whole_lines`)."""
+    return _state["whole_lines"]
+
+
 def busy() -> bool:
     """Whether a compile is running now (its line, not a progress line, has stderr)."""
     return _state["depth"] > 0

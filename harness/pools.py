@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import atexit
 import concurrent.futures as cf
+import functools
 import multiprocessing
 import multiprocessing.forkserver
 
@@ -60,8 +61,20 @@ def process_pool(workers: int, *, preload: tuple[str, ...] = (), stop_on_signal:
         atexit.register(_at_exit)
         _AT_EXIT.append(_at_exit)
     return cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                  initializer=signals.stop_workers_on_signal if stop_on_signal
-                                  else signals.default_handling)
+                                  initializer=functools.partial(_start_worker, stop_on_signal))
+
+
+def _start_worker(stop_on_signal: bool) -> None:
+    """A worker's initializer: its signal handling (see :func:`process_pool`), and its compile
+    lines said whole, each when its compile ends: the workers share one stderr, where two
+    half-lines (``compiling X ...`` now, `` 3.3 s`` later) would interleave."""
+    from el_harness import _compiling
+
+    _compiling.whole_lines()
+    if stop_on_signal:
+        signals.stop_workers_on_signal()
+    else:
+        signals.default_handling()
 
 
 _AT_EXIT: list = []

@@ -77,3 +77,24 @@ def test_nothing_the_process_started_outlives_it():
     assert proc.returncode == 0 and out.split() == ["done"], err
     with pytest.raises(ProcessLookupError):  # at once: every helper was reaped before the exit
         os.killpg(proc.pid, 0)
+
+
+def says_whole_lines() -> bool:
+    from el_harness import _compiling
+
+    return _compiling.says_whole_lines()
+
+
+def test_workers_say_their_compiles_in_whole_lines():
+    """Every pool's workers share the command's stderr: each says a compile in one line when it
+    ends (``_compiling.whole_lines``), so two workers' lines cannot interleave mid-line; a
+    process that is no pool's worker (this one) keeps the two-part line."""
+    script = ("import json, sys\nsys.path.insert(0, sys.argv[1])\nfrom el_harness import pools\n"
+              "from test_pools import says_whole_lines\nout = [says_whole_lines()]\n"
+              "for stop in (True, False):\n"
+              "    with pools.process_pool(1, stop_on_signal=stop) as pool:\n"
+              "        out.append(pool.submit(says_whole_lines).result())\n"
+              "print(json.dumps(out))\n")
+    proc = subprocess.run([sys.executable, "-c", script, TESTS], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[false, true, true]"

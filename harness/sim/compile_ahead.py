@@ -40,7 +40,6 @@ def _one(name: str, backend: str) -> tuple[str, str, float, float]:
     from el_harness import _compiling
     from el_harness.sim import runner, scenario
 
-    _compiling.whole_lines()
     t0, c0 = time.perf_counter(), _compiling.total()
     sc = scenario.load(name, ["logging.enabled=false"])
     runner.run(dataclasses.replace(sc, duration=sc.control_period), backend)
@@ -55,7 +54,6 @@ def _log_encoder() -> tuple[str, str, float, float]:
     from el_harness import _compiling
     from el_harness.log.format import channel_format
 
-    _compiling.whole_lines()
     t0, c0 = time.perf_counter(), _compiling.total()
     channel_format("/compile", {"x": 1}).encode(np.zeros((1, 2)))
     return "the log encoder", "", time.perf_counter() - t0, _compiling.total() - c0
