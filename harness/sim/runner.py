@@ -31,7 +31,7 @@ from typing import Callable, NamedTuple
 
 import mujoco
 import numpy as np
-from scipy.integrate import BDF, DOP853, LSODA, RK45, Radau
+from scipy.integrate import DOP853, LSODA, RK45
 
 from el_harness import _compiling
 from el_harness.controllers import contract
@@ -40,6 +40,7 @@ from el_harness.sim import closedloop as cl
 from el_harness.log import runlog
 from el_harness import signals
 from el_harness.sim import engine_backend as eb
+from el_harness.sim import stiff
 from el_harness.sim import ode_backend as ob
 from el_harness.log.layout import Layout
 from el_harness.sim.plant import Plant, load_plant
@@ -462,7 +463,7 @@ def run_ode(sc: Scenario, nominal: Plant, true: Plant, layout: Layout, backend: 
         m = rhs(t, X, dX)
         return m, (sc.u_guard - np.abs(u).max()) if m > 0 else 1.0
 
-    solvers = {"Radau": Radau, "BDF": BDF, "LSODA": LSODA, "RK45": RK45, "DOP853": DOP853}
+    solvers = {"Radau": stiff.Radau, "BDF": stiff.BDF, "LSODA": LSODA, "RK45": RK45, "DOP853": DOP853}
     X0 = np.concatenate([sc.qpos0, sc.qvel0, z0])
     try:
         solver = solvers[sc.method](fun, 0.0, X0, sc.duration, rtol=sc.rtol, atol=sc.atol)
