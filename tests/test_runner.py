@@ -154,3 +154,34 @@ def test_engine_stops_at_the_last_whole_step_not_past_the_duration(tmp_path):
     # The ODE backends integrate to the duration itself.
     ode = runner.run(dataclasses.replace(sc, log_enabled=False), "analytic")
     assert ode.t_end == 1.6e-3 and ode.notes == []
+
+
+@pytest.mark.parametrize("backend", ["analytic", "engine-ode"])
+def test_ode_rows_hold_the_reference_disturbance_and_band_at_their_time(backend):
+    """The sampled columns of an ODE run's rows, recomputed here from the scenario with numpy:
+    y_d and its derivatives from the reference's (a, ω, φ, offset), D(t) from the bias, steps
+    and tones, ρ from the law's band signal, e = y − y_d; and the metrics' peak |u| covers the
+    rows' inputs (it is taken over every solver point as well)."""
+    sc = short("arm-nfctsm-disturbed", duration=0.2)
+    r = runner.run(sc, backend)
+    cols = r.layout.columns()
+    rec = r.records
+    t = rec[:, 0]
+    assert r.status == "completed" and len(t) == 201
+    a, w, ph, off = (sc.reference[:, k][None, :] for k in range(4))
+    arg = w * t[:, None] + ph
+    assert np.allclose(rec[:, cols["yd"]], a * np.sin(arg) + off, rtol=0, atol=1e-14)
+    assert np.allclose(rec[:, cols["yd_dot"]], a * w * np.cos(arg), rtol=0, atol=1e-14)
+    assert np.allclose(rec[:, cols["yd_ddot"]], -a * w * w * np.sin(arg), rtol=0, atol=1e-14)
+    dist = np.tile(sc.forces.bias, (len(t), 1))
+    for j, t0, v in sc.forces.steps:
+        dist[t >= t0, int(j)] += v
+    for j, amp, om, phase in sc.forces.tones:
+        dist[:, int(j)] += amp * np.sin(om * t + phase)
+    assert sc.forces.tones.shape[0] > 0  # the disturbed scenario has tones to check
+    assert np.allclose(rec[:, cols["disturbance"]], dist, rtol=0, atol=1e-14)
+    sig = rec[:, cols["sig"]]
+    assert np.array_equal(rec[:, cols["rho"]][:, 0], sig[:, -1])
+    assert np.array_equal(rec[:, cols["e"]], rec[:, cols["y"]] - rec[:, cols["yd"]])
+    assert (rec[:, cols["law_margin"]] > 0).all()
+    assert r.metrics["peak_abs_u"] >= np.abs(rec[:, cols["u"]]).max()

@@ -127,6 +127,42 @@ def rhs_engine(t, X, dX, eng, ctl, forces, u_guard, u, sg):
     return margin
 
 
+@njit(cache=True, error_model="numpy")
+def sample_point(ref, bias, steps, tones, t, weight, margin, has_band, rho_T, t_final, fill, y, ydot, u, sg, per,
+                 glob, u_prev, yd, yd1, yd2, e, dist, row, at):
+    """What the runner makes of one point of an ODE solution once the right-hand side (u, the
+    law's signals ``sg`` and its ``margin``) and the true output (y, ẏ) are evaluated there: the
+    reference at t, the metrics (``closedloop.metrics_update``, weight ``weight`` [s]) while the
+    law's margin is positive, and when ``fill`` the row's sampled columns: reference, output,
+    u, signals, D(t), ρ (NaN for a law without a band) and the margin. ``at``: the columns'
+    first indices (yd, ẏd, ÿd, y, ẏ, u, sig, disturbance, ρ, law margin); ``e``, ``dist``:
+    scratch. One compiled call per point instead of one per step, for laws and plants alike."""
+    cl.reference_eval(ref, t, yd, yd1, yd2)
+    band = sg[sg.shape[0] - 1] if has_band else np.inf
+    ny = y.shape[0]
+    for i in range(ny):
+        e[i] = y[i] - yd[i]
+    if margin > 0:
+        cl.metrics_update(per, glob, t, weight, e, band, rho_T, u, u_prev, t_final)
+    if not fill:
+        return
+    cl.forces_eval(bias, steps, tones, t, dist)
+    for i in range(ny):
+        row[at[0] + i] = yd[i]
+        row[at[1] + i] = yd1[i]
+        row[at[2] + i] = yd2[i]
+        row[at[3] + i] = y[i]
+        row[at[4] + i] = ydot[i]
+    for a in range(u.shape[0]):
+        row[at[5] + a] = u[a]
+    for k in range(sg.shape[0]):
+        row[at[6] + k] = sg[k]
+    for j in range(dist.shape[0]):
+        row[at[7] + j] = dist[j]
+    row[at[8]] = band if has_band else np.nan
+    row[at[9]] = margin
+
+
 def bind(kind: int, fixed: Fixed, u: np.ndarray, sg: np.ndarray, n: int):
     """The right-hand side of ``kind`` (``ANALYTIC`` or ``ENGINE``) with one run's fixed
     arguments, as ``call(t, X, dX) -> margin``.

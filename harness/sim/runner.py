@@ -567,6 +567,7 @@ def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, acc: _Accumulated)
     each with the extremes of the points since the previous row (``acc.ext``: those before
     ``ts`` not yet in a row; updated) when ``acc.track``, else NaN."""
     per, glob, u_prev, t_final, ext, track = acc
+    xs = np.ascontiguousarray(xs, dtype=np.float64)  # its rows' slices are what the compiled calls take
     cols = layout.columns()
     nv, ny, nu = layout.nv, layout.ny, layout.nu
     n = ts.size
@@ -574,36 +575,30 @@ def _sample(sc, layout, kind, fixed, ts, xs, is_log, weights, acc: _Accumulated)
     u = np.empty(nu)
     sg = np.empty(layout.nsig)
     dX = np.empty(xs.shape[1])
-    dist = np.empty(nv)
+    dist, e = np.empty(nv), np.empty(ny)
     yd, yd1, yd2 = np.empty(ny), np.empty(ny), np.empty(ny)
     y, ydot, f, binv = np.empty(ny), np.empty(ny), np.empty(ny), np.empty((nu, ny))
     rhs = ob.bind(kind, fixed, u, sg, xs.shape[1])
     tpar = fixed.truth.par
     # Once, not per point: each resolves the plant or asks the law.
-    plant_tag, has_band, rho_T = sc.plant_tag, sc.has_band, sc.rho_T
-    output = ob.entry_point(cl.plant_output, (plant_tag, tpar, xs[0, :nv].copy(), xs[0, nv:2 * nv].copy(),
-                                              y, ydot, f, binv))
-    c_yd, c_yd1, c_yd2, c_y, c_ydot = cols["yd"], cols["yd_dot"], cols["yd_ddot"], cols["y"], cols["y_dot"]
-    c_u, c_sig, c_dist, c_rho = cols["u"], cols["sig"], cols["disturbance"], cols["rho"]
+    plant_tag, has_band, rho_T, t_final = sc.plant_tag, bool(sc.has_band), float(sc.rho_T), float(t_final)
+    q0, v0 = xs[0, :nv].copy(), xs[0, nv:2 * nv].copy()
+    output = ob.entry_point(cl.plant_output, (plant_tag, tpar, q0, v0, y, ydot, f, binv))
+    c_yd, c_yd1, c_y, c_ydot, c_rho = cols["yd"], cols["yd_dot"], cols["y"], cols["y_dot"], cols["rho"]
+    at = np.array([cols[c].start for c in ("yd", "yd_dot", "yd_ddot", "y", "y_dot", "u", "sig", "disturbance", "rho",
+                                           "law_margin")], dtype=np.int64)
+    forces = sc.forces
+    point_args = (sc.reference, forces.bias, forces.steps, forces.tones)
+    point = ob.entry_point(ob.sample_point, (*point_args, 0.0, 0.0, 0.0, has_band, rho_T, t_final, True, y, ydot,
+                                             u, sg, per, glob, u_prev, yd, yd1, yd2, e, dist, pts[0], at))
+    fill = np.asarray(is_log, dtype=bool) | bool(track)
     for k in range(n):
-        tk, x = ts[k], xs[k]
+        tk, x = float(ts[k]), xs[k]
         margin = rhs(tk, x, dX)
-        cl.reference_eval(sc.reference, tk, yd, yd1, yd2)
         # The true output of the simulated plant (the law saw the measured one).
-        output(plant_tag, tpar, np.ascontiguousarray(x[:nv]), np.ascontiguousarray(x[nv:2 * nv]),
-               y, ydot, f, binv)
-        band = sg[-1] if has_band else math.inf
-        e = y - yd
-        if margin > 0:
-            cl.metrics_update(per, glob, tk, weights[k], e, band, rho_T, u, u_prev, t_final)
-        if not (track or is_log[k]):
-            continue
-        cl.forces_eval(sc.forces.bias, sc.forces.steps, sc.forces.tones, tk, dist)
-        row = pts[k]
-        row[c_yd], row[c_yd1], row[c_yd2], row[c_y], row[c_ydot] = yd, yd1, yd2, y, ydot
-        row[c_u], row[c_sig], row[c_dist] = u, sg, dist
-        row[c_rho] = band if has_band else np.nan  # a law without a band logs none
-        row[cols["law_margin"]] = margin
+        output(plant_tag, tpar, x[:nv], x[nv:2 * nv], y, ydot, f, binv)
+        point(*point_args, tk, float(weights[k]), float(margin), has_band, rho_T, t_final, bool(fill[k]), y, ydot,
+              u, sg, per, glob, u_prev, yd, yd1, yd2, e, dist, pts[k], at)
     # The columns that follow from those, for all points at once.
     pts[:, 0] = ts
     pts[:, cols["q"]], pts[:, cols["qvel"]], pts[:, cols["z"]] = xs[:, :nv], xs[:, nv:2 * nv], xs[:, 2 * nv:]
