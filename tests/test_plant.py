@@ -103,8 +103,10 @@ def test_variant_and_overrides_reach_the_compiled_model():
 
 
 def test_a_repeated_load_is_the_same_plant_and_an_edited_file_is_read_again(tmp_path):
-    """load_plant keeps the parsed and built MJCF text per file content: a second load gives the
-    same text and model, a fresh MjModel; an edit of the file (same path) is parsed again."""
+    """load_plant keeps the parsed and built MJCF text, and its compiled model, per file content: a
+    second load gives the same text and model, in an MjModel of its own (a caller's change to
+    one, an option or an array, reaches no other load); an edit of the file (same path) is
+    parsed and compiled again."""
     import mujoco
     import numpy as np
 
@@ -118,7 +120,10 @@ def test_a_repeated_load_is_the_same_plant_and_an_edited_file_is_read_again(tmp_
     b = load_plant("two_link_arm", mjcf_path=path, variant={"payload_mass": 0.2}, timestep=5e-6)
     assert a.xml == b.xml and saved(a.model) == saved(b.model) and a.model is not b.model
     b.model.opt.timestep = 1.0  # a caller's change stays in its own model
-    assert load_plant("two_link_arm", mjcf_path=path, variant={"payload_mass": 0.2}, timestep=5e-6).model.opt.timestep == 5e-6
+    b.model.dof_damping[:] = 7.0
+    again = load_plant("two_link_arm", mjcf_path=path, variant={"payload_mass": 0.2}, timestep=5e-6)
+    assert again.model.opt.timestep == 5e-6 and not again.model.dof_damping.any()
+    assert saved(again.model) == saved(a.model)
     path.write_text(ARM_XML.replace('damping="0"', 'damping="0.3"', 1))
     c = load_plant("two_link_arm", mjcf_path=path, variant={"payload_mass": 0.2}, timestep=5e-6)
     assert c.xml != a.xml and c.params.b1 == pytest.approx(0.3) and a.params.b1 == 0.0

@@ -8,6 +8,7 @@ analytic model and with the analytic parameters read back from the compiled mode
 from __future__ import annotations
 
 import collections
+import copy
 import dataclasses
 import hashlib
 import json
@@ -93,10 +94,7 @@ def load_plant(name: str, *, mjcf_path: str | Path | None = None, variant: dict 
     else:
         source = str(module.XML_PATH)
     xml, assets = _built(name, module, mjcf_path, variant, timestep, integrator)
-    model = base.compile_text(xml, assets)
-    # What the harness relies on in any plant (joints, motors), a plug-in's included.
-    base.check_common(model, module.NAME, module.JOINTS, module.ACTUATED)
-    params = module.params_from_model(model)
+    model, params = _compiled(module, xml, assets)
     if variant:
         source += " with " + ", ".join(f"{k}={v}" for k, v in sorted(variant.items()))
     return Plant(name=name, module=module, model=model, params=params, xml=xml, source=source,
@@ -141,6 +139,34 @@ def _built(name: str, module: ModuleType, mjcf_path, variant: dict, timestep, in
             while len(_BUILT) > _BUILT_MAX:
                 _BUILT.popitem(last=False)
     return built
+
+
+_COMPILED: collections.OrderedDict = collections.OrderedDict()
+_COMPILED_MAX = 64
+"""Compiled, checked models and their parameters by what determines them (``_compiled``)."""
+
+
+def _compiled(module: ModuleType, xml: str, assets: dict) -> tuple[mujoco.MjModel, Any]:
+    """(a new copy of the compiled model, its analytic parameters) of MJCF ``xml`` with ``assets``,
+    compiled, checked (``base.check_common``: what the harness relies on in any plant, a plug-in's
+    included) and read back once per process for each text: a run loads its two plants from
+    the same few texts every time, and copying a model is a fraction of compiling it. Each
+    caller gets its own copy, as it got its own compiled model before (the accuracy study
+    changes a plant's integrator in place); the parameters are the module's frozen ``Params``."""
+    key = (module, xml, tuple(sorted((k, hashlib.sha256(v).hexdigest()) for k, v in (assets or {}).items())))
+    with _BUILT_LOCK:
+        hit = _COMPILED.get(key)
+        if hit is not None:
+            _COMPILED.move_to_end(key)
+    if hit is None:
+        model = base.compile_text(xml, assets)
+        base.check_common(model, module.NAME, module.JOINTS, module.ACTUATED)
+        hit = (model, module.params_from_model(model))
+        with _BUILT_LOCK:
+            _COMPILED[key] = hit
+            while len(_COMPILED) > _COMPILED_MAX:
+                _COMPILED.popitem(last=False)
+    return copy.copy(hit[0]), hit[1]
 
 
 def variant_root(name: str, *, mjcf_path: str | Path | None = None, variant: dict | None = None,
