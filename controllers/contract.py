@@ -62,6 +62,7 @@ freedom, ``nu`` inputs):
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
@@ -180,7 +181,18 @@ def missing(law) -> list[str]:
         sig = law.signals(1)
         if "band" in sig and (list(sig)[-1] != "band" or sig["band"] != 1):
             gone.append("signals: a 'band' signal must come last, of width 1")
+        params = getattr(law, "Params", None)
+        if "band" in sig and params is not None and "rho_T" not in _field_names(params):
+            gone.append("Params.rho_T (a law with a 'band' signal states its final band ρ_T, which the settling "
+                        "and steady-state metrics are measured against)")
     return gone
+
+
+def _field_names(params) -> set[str]:
+    """The fields of a ``Params`` dataclass (any attribute name of another class)."""
+    if dataclasses.is_dataclass(params):
+        return {f.name for f in dataclasses.fields(params)}
+    return set(dir(params))
 
 
 def has_band(law) -> bool:

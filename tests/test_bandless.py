@@ -71,7 +71,30 @@ def test_cli_and_log(tmp_path):
 def test_a_band_not_last_is_a_contract_violation(monkeypatch):
     law = plugins.load(str(ROOT / "examples" / "pd_gravity.py"), "law")
     assert contract.missing(law) == []
+    order = "signals: a 'band' signal must come last, of width 1"
     monkeypatch.setattr(law, "signals", lambda ny: {"band": 1, "tau": ny})
-    assert contract.missing(law) == ["signals: a 'band' signal must come last, of width 1"]
+    assert contract.missing(law) == [order, NO_RHO_T]  # pd_gravity's Params has no ρ_T either
     monkeypatch.setattr(law, "signals", lambda ny: {"tau": ny, "band": 2})
-    assert contract.missing(law) == ["signals: a 'band' signal must come last, of width 1"]
+    assert contract.missing(law) == [order, NO_RHO_T]
+
+
+NO_RHO_T = ("Params.rho_T (a law with a 'band' signal states its final band ρ_T, which the settling and "
+            "steady-state metrics are measured against)")
+
+
+def test_a_band_without_rho_T_is_a_contract_violation(monkeypatch):
+    """A law that reports a band must state its final band ρ_T (its Params' ``rho_T``): the band
+    metrics are measured against it. Without, a one-line contract error, not a traceback at
+    the scenario's load."""
+    import dataclasses
+
+    law = plugins.load(str(ROOT / "examples" / "pd_gravity.py"), "law")
+    monkeypatch.setattr(law, "signals", lambda ny: {"tau": ny, "band": 1})
+    assert contract.missing(law) == [NO_RHO_T]
+
+    @dataclasses.dataclass(frozen=True, kw_only=True)
+    class WithBand:
+        rho_T: float = 0.01
+
+    monkeypatch.setattr(law, "Params", WithBand)
+    assert contract.missing(law) == []
