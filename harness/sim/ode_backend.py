@@ -136,7 +136,7 @@ def sample_point(ref, bias, steps, tones, t, weight, margin, has_band, rho_T, t_
     law's margin is positive, and when ``fill`` the row's sampled columns: reference, output,
     u, signals, D(t), ρ (NaN for a law without a band) and the margin. ``at``: the columns'
     first indices (yd, ẏd, ÿd, y, ẏ, u, sig, disturbance, ρ, law margin); ``e``, ``dist``:
-    scratch. One compiled call per point instead of one per step, for laws and plants alike."""
+    scratch. One compiled call per point instead of five from Python, for laws and plants alike."""
     cl.reference_eval(ref, t, yd, yd1, yd2)
     band = sg[sg.shape[0] - 1] if has_band else np.inf
     ny = y.shape[0]
