@@ -13,8 +13,8 @@ both trees, alternating which goes first, ``--pairs`` times:
   1e5 states, seconds);
 - ``reproduce``: ``harness reproduce --quick`` (wall seconds of the command, warm cache).
 
-Each tree runs with its own sources (a baseline from before the el_harness import root is run
-as the top-level ``harness`` package). Prints, per measurement, both medians, their spreads
+Each tree runs with its own sources, in every process its command starts (``tree_env``; a
+baseline from before the el_harness import root is run as the top-level ``harness`` package). Prints, per measurement, both medians, their spreads
 (min–max) and the ratio of the medians (this checkout / baseline; < 1 is faster).
 
     .venv/bin/python bench/ab_bench.py [--baseline REV] [--pairs 7] [--what engine,batch,analytic]
@@ -23,6 +23,7 @@ as the top-level ``harness`` package). Prints, per measurement, both medians, th
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import statistics
 import subprocess
@@ -32,28 +33,66 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parents[1]
-BOOT = """
-import importlib.util, runpy, sys
-root, layout = sys.argv[1], sys.argv[2]
-if layout == "old":
-    sys.path.insert(0, root)
-else:
-    MAP = {"el_harness": root + "/harness", "el_harness.models": root + "/models",
-           "el_harness.controllers": root + "/controllers"}
-    class Finder:
-        @classmethod
-        def find_spec(cls, name, path=None, target=None):
-            if name in MAP:
-                return importlib.util.spec_from_file_location(name, MAP[name] + "/__init__.py",
-                                                              submodule_search_locations=[MAP[name]])
-    sys.meta_path.insert(0, Finder)
-sys.argv = sys.argv[3:]
-if sys.argv[0] == "-m":
-    sys.argv = sys.argv[1:]
-    runpy.run_module(sys.argv[0], run_name="__main__", alter_sys=True)
-else:
-    runpy.run_path(sys.argv[0], run_name="__main__")
+SITECUSTOMIZE = """
+# Written by bench/ab_bench.py: imports of el_harness resolve to the tree at {root!r}, in this
+# process and in every Python process it starts (a pool's forkserver and workers inherit
+# PYTHONPATH, not an import hook set in their parent).
+import importlib.util, sys
+_MAP = {{"el_harness": {root!r} + "/harness", "el_harness.models": {root!r} + "/models",
+        "el_harness.controllers": {root!r} + "/controllers"}}
+
+
+class _TreeFinder:
+    @classmethod
+    def find_spec(cls, name, path=None, target=None):
+        if name in _MAP:
+            return importlib.util.spec_from_file_location(name, _MAP[name] + "/__init__.py",
+                                                          submodule_search_locations=[_MAP[name]])
+
+
+sys.meta_path.insert(0, _TreeFinder)
 """
+
+
+def tree_env(root: Path, tmp: Path) -> dict:
+    """The environment under which a command imports the tree at ``root`` and only it, it and
+    every Python process it starts: the tree on ``PYTHONPATH`` (a baseline from before the
+    el_harness import root, whose top-level package is ``harness``), or a ``sitecustomize`` on it
+    that maps el_harness onto the tree's folders ahead of the venv's editable install. An import
+    hook set in the command alone would not do: a process pool's forkserver and workers are new
+    interpreters, which would import the installed checkout."""
+    env = dict(os.environ)
+    if layout(root) == "old":
+        path = str(root)
+    else:
+        shim = Path(tempfile.mkdtemp(prefix="tree-", dir=tmp))
+        (shim / "sitecustomize.py").write_text(SITECUSTOMIZE.format(root=str(root)))
+        path = str(shim)
+    env["PYTHONPATH"] = path + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+PROBE = """
+import concurrent.futures, multiprocessing, sys
+package = sys.argv[1]
+ctx = multiprocessing.get_context("forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn")
+with concurrent.futures.ProcessPoolExecutor(1, mp_context=ctx) as pool:
+    print(__import__(package).__file__)
+    print(pool.submit(eval, f"__import__({package!r}).__file__").result())
+"""
+
+
+def check_tree(root: Path, tmp: Path) -> None:
+    """Stops the bench unless a command under ``tree_env(root)`` and a pool worker it starts
+    both import the tree at ``root``."""
+    package = "el_harness" if layout(root) == "new" else "harness"
+    proc = subprocess.run([sys.executable, "-c", PROBE, package], cwd=tmp, env=tree_env(root, tmp),
+                          capture_output=True, text=True, timeout=300)
+    files = proc.stdout.split()
+    if proc.returncode != 0 or len(files) != 2 or not all(Path(f).resolve().is_relative_to(root.resolve()) for f in files):
+        raise SystemExit(f"{root}: the command and its worker do not import this tree: {files or proc.stderr[-300:]}")
+
+
 ANALYTIC = """
 import time
 try:
@@ -73,9 +112,10 @@ def layout(root: Path) -> str:
 
 
 def run(root: Path, args: list[str], pattern: str, tmp: Path) -> float:
-    cmd = [sys.executable, "-c", BOOT, str(root), layout(root), *args]
+    cmd = [sys.executable, *args]
+    env = tree_env(root, tmp)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=1800)
+    proc = subprocess.run(cmd, cwd=tmp, env=env, capture_output=True, text=True, timeout=1800)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise SystemExit(f"{root}: {' '.join(args)} failed: {proc.stderr.strip().splitlines()[-1:]}")
@@ -118,6 +158,8 @@ def main():
                                      "--out", str(tmp / "rep")], "wall", "s (wall)"),
         }
         trees = {"this checkout": HERE, f"baseline {args.baseline}": base}
+        for root in trees.values():
+            check_tree(root, tmp)
         for what in args.what.split(","):
             make, pattern, unit = jobs[what]
             for root in trees.values():  # warm-up: compile each tree's kernels outside the pairs

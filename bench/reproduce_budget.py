@@ -3,7 +3,8 @@
 Issue #18's budget: the condition maps may add at most 50 % to the full reproduction, and
 ``--quick`` must stay within 1.25x of the previous main's. Extracts ``--baseline`` (default
 0844477, main before the maps) with ``git archive``, runs both trees' ``reproduce`` (each tree
-its own sources, through ``ab_bench.BOOT``; the same venv) alternately ``--pairs`` times, after
+its own sources, in the command and in its pool's workers, through ``ab_bench.tree_env``, checked
+first by ``ab_bench.check_tree``; the same venv) alternately ``--pairs`` times, after
 one untimed run of each (``--no-warm-up`` skips it; then the baseline's first timed run compiles
 every kernel, since numba's cache is keyed on the source files' paths and the baseline is extracted
 into a fresh folder each time) that compiles the tree's kernels, and
@@ -25,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from ab_bench import BOOT, HERE, extract, layout
+from ab_bench import HERE, check_tree, extract, tree_env
 
 
 def _children_cpu() -> float:
@@ -35,10 +36,10 @@ def _children_cpu() -> float:
 
 def reproduce(root: Path, quick: bool, out: Path) -> tuple[float, float]:
     """(wall, CPU) seconds of one ``harness reproduce`` of the tree at ``root``."""
-    cmd = [sys.executable, "-c", BOOT, str(root), layout(root), "-m", "el_harness", "reproduce",
-           *(["--quick"] if quick else []), "--out", str(out)]
+    cmd = [sys.executable, "-m", "el_harness", "reproduce", *(["--quick"] if quick else []), "--out", str(out)]
+    env = tree_env(root, out.parent)
     c0, t0 = _children_cpu(), time.perf_counter()
-    proc = subprocess.run(cmd, cwd=out.parent, capture_output=True, text=True, timeout=3600)
+    proc = subprocess.run(cmd, cwd=out.parent, env=env, capture_output=True, text=True, timeout=3600)
     wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if proc.returncode != 0:
         raise SystemExit(f"{root}: reproduce failed: {proc.stderr.strip().splitlines()[-1:]}")
@@ -56,6 +57,8 @@ def main():
         tmp = Path(tmpdir)
         base = extract(args.baseline, tmp / "baseline")
         trees = {"this checkout": HERE, f"baseline {args.baseline}": base}
+        for root in trees.values():
+            check_tree(root, tmp)
         if not args.no_warm_up:
             for root in trees.values():
                 reproduce(root, args.quick, tmp / "warm")
