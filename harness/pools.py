@@ -20,7 +20,9 @@ that go on running.
 The forkserver and multiprocessing's resource tracker would end only once this process has
 exited (when their pipes from it close), a moment after it, as orphans for init to reap: a
 command that exits 143 would leave processes of its group behind. :func:`end_helpers` ends
-and reaps them as this process exits, so that nothing it started outlives it.
+and reaps them as this process exits, so that nothing it started outlives it; the forkserver
+skips the interpreter's tear-down of what it preloaded (:func:`_leave_forkserver`), which that
+wait would otherwise last.
 """
 
 from __future__ import annotations
@@ -30,10 +32,33 @@ import concurrent.futures as cf
 import functools
 import multiprocessing
 import multiprocessing.forkserver
+import os
+import sys
 
 from el_harness import signals
 
 signals.shield_forkserver()  # in the forkserver (this module is its first preload): before anything else
+
+
+def _leave_forkserver() -> None:
+    """The forkserver's exit: at once, once the exit hooks of the modules it preloaded have run.
+
+    It exits when the process that started it closes its pipe (``end_helpers``, which waits for
+    it, with no worker left). What would follow this hook is the interpreter's tear-down of
+    those modules (numba's, MuJoCo's, scipy's, matplotlib's), which the command's exit waits for
+    and which frees nothing the process's end does not; the hooks registered before this one
+    (multiprocessing's own) have no process or finalizer of the forkserver's to see to.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001 - a closed stream: nothing to flush
+            pass
+    os._exit(0)
+
+
+if signals.in_forkserver():
+    atexit.register(_leave_forkserver)  # this module is its first preload: every preload's hooks run first
 
 START_METHOD = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
 """How every pool starts its workers (see the module docstring for why never fork)."""

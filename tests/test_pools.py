@@ -79,6 +79,40 @@ def test_nothing_the_process_started_outlives_it():
         os.killpg(proc.pid, 0)
 
 
+LEAVES = """
+import os
+from el_harness import pools
+import pool_exit_probe  # this process's own: its exit runs the hook and the tear-down
+with pools.process_pool(1, preload=("pool_exit_probe",)) as pool:
+    print(pool.submit(os.getpid).result())
+print(pools.end_helpers())
+"""
+
+
+def test_the_forkserver_runs_its_preloads_exit_hooks_and_skips_their_tear_down(tmp_path):
+    """The forkserver's exit used to last the interpreter's tear-down of numba, MuJoCo, scipy and
+    matplotlib, which ``end_helpers`` and so every command waited for: it leaves once the exit
+    hooks have run (``pools._leave_forkserver``). The command's own process shows that the
+    probe's tear-down note is written where nothing skips it."""
+    notes = tmp_path / "notes"
+    # the forkserver imports its preloads on PYTHONPATH (it does not take the parent's sys.path)
+    env = {**os.environ, "POOL_EXIT_PROBE": str(notes),
+           "PYTHONPATH": os.pathsep.join(filter(None, [TESTS, os.environ.get("PYTHONPATH")]))}
+    proc = subprocess.Popen([sys.executable, "-c", LEAVES], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    worker, ended = out.split()
+    assert ended == "True"
+    by_pid: dict = {}
+    for line in notes.read_text().splitlines():
+        pid, what = line.split()
+        by_pid.setdefault(int(pid), []).append(what)
+    assert by_pid.pop(proc.pid) == ["imported", "hook", "teardown"]
+    # the forkserver (its worker, forked after the import, leaves by os._exit: no note of its own)
+    assert int(worker) not in by_pid and list(by_pid.values()) == [["imported", "hook"]], by_pid
+
+
 def says_whole_lines() -> bool:
     from el_harness import _compiling
 
