@@ -8,7 +8,9 @@ forkserver. That forkserver leaves once its preloads' exit hooks have run
 
 - ``end_helpers()`` after a pool of one worker has run one job;
 - an interpreter that imported the same modules, from its last line to its exit: the tear-down
-  the forkserver's exit would otherwise last.
+  the forkserver's exit would otherwise last;
+- the import and the tear-down of matplotlib's pyplot alone, which the reproduction's parent
+  no longer makes (``report._pyplot``: only the workers draw).
 
     .venv/bin/python bench/pool_exit_bench.py [--repeat 5]
 """
@@ -32,36 +34,48 @@ assert pools.end_helpers()
 print(time.perf_counter() - t0)
 """
 IMPORTS = """
-import importlib, sys
-from el_harness.reproduce.plan import PRELOAD
-for name in ("el_harness.pools", *PRELOAD):
+import importlib, sys, time
+names = sys.argv[1:]
+if names == ["PRELOAD"]:
+    from el_harness.reproduce.plan import PRELOAD
+    names = ["el_harness.pools", *PRELOAD]
+import numpy  # the floor every measured set stands on
+t0 = time.perf_counter()
+for name in names:
     importlib.import_module(name)
-sys.stdout.write("imported\\n")
+sys.stdout.write(f"{time.perf_counter() - t0}\\n")
 sys.stdout.flush()
 """
 
 
-def teardown() -> float:
-    proc = subprocess.Popen([sys.executable, "-c", IMPORTS], stdout=subprocess.PIPE, text=True)
-    proc.stdout.readline()
+def teardown(*names: str) -> tuple[float, float]:
+    """(import, tear-down) seconds of an interpreter that imports ``names`` after numpy."""
+    proc = subprocess.Popen([sys.executable, "-c", IMPORTS, *names], stdout=subprocess.PIPE, text=True)
+    imported = float(proc.stdout.readline())
     t0 = time.perf_counter()
     proc.wait()
-    return time.perf_counter() - t0
+    return imported, time.perf_counter() - t0
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    waits, tears = [], []
+    waits, tears, plt = [], [], []
     for _ in range(args.repeat):
         out = subprocess.run([sys.executable, "-c", POOL], capture_output=True, text=True, check=True).stdout
         waits.append(float(out.split()[-1]))
-        tears.append(teardown())
+        tears.append(teardown("PRELOAD")[1])
+        plt.append((teardown("matplotlib.pyplot"), teardown()))
     w, t = statistics.median(waits), statistics.median(tears)
-    print(f"end_helpers() after a pool with the reproduction's preloads: {w:.3f} s (median of {args.repeat})")
-    print(f"tear-down of an interpreter with the same imports:          {t:.3f} s (median of {args.repeat})")
+    n = args.repeat
+    print(f"end_helpers() after a pool with the reproduction's preloads: {w:.3f} s (median of {n})")
+    print(f"tear-down of an interpreter with the same imports:          {t:.3f} s (median of {n})")
     print(f"ratio {w / t:.3f} (end_helpers / tear-down)")
+    imp = statistics.median(p[0][0] for p in plt)
+    with_, without = statistics.median(p[0][1] for p in plt), statistics.median(p[1][1] for p in plt)
+    print(f"matplotlib.pyplot after numpy: import {imp:.3f} s; tear-down {with_:.3f} s with it, "
+          f"{without:.3f} s without (medians of {n})")
 
 
 if __name__ == "__main__":

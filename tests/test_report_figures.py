@@ -22,7 +22,7 @@ def _drawn(monkeypatch, tmp_path, res, figure_file):
     data = {"config": {"tf": [1.0]},
             "runs": [{"spec": {"key": "p1-tf1", "case": "nominal", "backend": "engine"}, "log": res.log}]}
     kept = []
-    monkeypatch.setattr(report.plt, "close", kept.append)
+    monkeypatch.setattr(report._pyplot(), "close", kept.append)
     index = [f[0] for f in report.FIGURES].index(figure_file)
     report.draw_figure(data, tmp_path, index)
     return kept[0]
@@ -106,8 +106,30 @@ def test_a_figure_from_passed_channels_is_the_figure_from_the_log(spike_log, mon
             "runs": [{"spec": {"key": "p1-tf1", "case": "nominal", "backend": "engine"}, "log": "/nonexistent.mcap",
                       "channels": channels}]}
     kept = []
-    monkeypatch.setattr(report.plt, "close", kept.append)
+    monkeypatch.setattr(report._pyplot(), "close", kept.append)
     report.draw_figure(data, tmp_path, [f[0] for f in report.FIGURES].index("fig04_part1_u1.png"))
     passed = ydata(kept[0])
     assert len(passed) == len(from_log) > 0
     assert all(np.array_equal(a, b, equal_nan=True) for a, b in zip(passed, from_log))
+
+
+PARENT = """
+import sys
+from el_harness.reproduce import plan, report
+plan.prepare_parent(plan.plan(True), plan.QUICK)
+print("matplotlib" in sys.modules)
+report._pyplot()
+print("matplotlib.pyplot" in sys.modules)
+"""
+
+
+def test_the_reproductions_parent_does_not_import_matplotlib():
+    """The parent of ``harness reproduce`` plans, tabulates and writes the report; its workers
+    draw. It used to import matplotlib with the report's module and carry it through its start
+    and its exit; now pyplot comes with the first figure (``report._pyplot``)."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-c", PARENT], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["False", "True"]

@@ -50,8 +50,10 @@ BACKENDS = ("analytic", "engine-ode", "engine")
 CASES = ("nominal", "disturbed")
 FULL = {"duration": 10.0, "tf": (0.5, 1, 2, 3), "rtol": None, "atol": None, "period_horizon": 10.0}
 QUICK = {"duration": 2.0, "tf": (0.5, 1), "rtol": 1e-5, "atol": 1e-7, "period_horizon": 0.5}
-PRELOAD = ("el_harness.reproduce.plan", "el_harness.reproduce.report", "el_harness.sim.runner")
-"""What the reproduction's workers run, imported once by the forkserver (``pools.process_pool``)."""
+PRELOAD = ("el_harness.reproduce.plan", "el_harness.reproduce.report", "el_harness.sim.runner",
+           "matplotlib.pyplot")
+"""What the reproduction's workers run, imported once by the forkserver (``pools.process_pool``);
+pyplot for their figures (``report._pyplot`` picks its backend before the first)."""
 PERIOD_SCENARIOS = ("arm-nfctsm", "arm-funnel-blr2018", "arm-funnel-bir2021", "car-nfctsm", "car-funnel-blr2018")
 PERIOD_HIGH = 1e-2
 MAP_BACKENDS = ("engine", "analytic")
@@ -356,10 +358,11 @@ class MapPlan:
 
 def prepare_parent(specs: list[RunSpec], cfg: dict) -> dict:
     """What this process needs once the first phase is done, made while the pool starts (the
-    forkserver importing the workers' modules leaves this process idle): the report's modules
-    (matplotlib) and the scenario machinery imported, and the resolved scenario of every
-    first-phase run a map may reuse (``MapPlan``'s memo). Done then, the second phase's figures
-    are submitted as soon as the first phase ends, instead of the workers waiting on imports."""
+    forkserver importing the workers' modules leaves this process idle): the report's module
+    (without matplotlib: the workers draw) and the scenario machinery imported, and the resolved
+    scenario of every first-phase run a map may reuse (``MapPlan``'s memo). Done then, the second
+    phase's figures are submitted as soon as the first phase ends, instead of the workers waiting
+    on imports."""
     from el_harness.reproduce import report  # noqa: F401 - the import is the point
 
     memo: dict = {}

@@ -8,15 +8,11 @@ import html
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from el_harness.log import read_log  # noqa: E402
-from el_harness.reproduce.plan import ALIASES  # noqa: E402
-from el_harness.status import Status  # noqa: E402
+from el_harness.log import read_log
+from el_harness.reproduce.plan import ALIASES
+from el_harness.status import Status
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple")
 E_FLOOR = 1e-14      # |e| axes are logarithmic; exact zeros are drawn at this floor
@@ -148,12 +144,26 @@ PNG = {"compress_level": 1}
 (docs/performance.md)."""
 
 
+def _pyplot():
+    """matplotlib's pyplot on the Agg backend, imported by the first figure drawn: the process
+    that plans the reproduction and writes its report draws none (its workers do, from a
+    forkserver that preloaded pyplot: ``plan.PRELOAD``), and would carry matplotlib through its
+    start and its exit for nothing."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def draw_figure(data: dict, out_dir: Path, index: int) -> dict:
     """Draws ``FIGURES[index]`` from the logs of ``data["runs"]`` (each ``spec`` and ``log``,
     and the log's ``channels`` where the run passed them on: ``figure_channels``)."""
     by = _runs_by(data)
     tf_values = data["config"]["tf"]
     fname, fig_id, part, group, what, idx, ylabel = FIGURES[index]
+    plt = _pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6), sharey=True)
     for ax, case in zip(axes, ("nominal", "disturbed")):
         marked = False
@@ -227,6 +237,7 @@ def map_figures(data: dict, out_dir: Path) -> list[dict]:
     judged cell labelled with the claim's deciding quantity."""
     from matplotlib.patches import Patch, Rectangle
 
+    plt = _pyplot()
     out = []
     for m in data["maps"]:
         xs, ys = m["x"]["values"], m["y"]["values"]
