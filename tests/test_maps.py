@@ -301,3 +301,32 @@ def test_the_parents_preparation_gives_the_map_plan_it_would_make():
     # A scenario that does not load is its run's error to report (a row), not the preparation's.
     broken = dataclasses.replace(specs[0], scenario="no-such-scenario", backend="engine", case="nominal")
     assert plan.prepare_parent([broken, *specs], cfg) == plan.prepare_parent(specs, cfg)
+
+
+def test_a_map_is_complete_once_every_run_its_cells_read_is_in():
+    """``harness reproduce`` draws a map's figure as soon as ``MapPlan.complete`` says its runs
+    are in: complete must mean that every run the map's cells look up (every cell on the engine,
+    the reference cells on the reference) is found, and not wait for other maps' runs."""
+    from el_harness.reproduce import plan
+
+    todo = [c for c in claims.CLAIMS if c.condition_map is not None]
+    mp = plan.MapPlan(todo, True, plan.QUICK, [])
+
+    def found(claim) -> bool:
+        cmap = claim.condition_map
+        h = cmap.horizon_of(True)
+        return all(mp.lookup(b, h)(run) is not None
+                   for b in plan.MAP_BACKENDS
+                   for c in (cmap.cells(True) if b == "engine" else cmap.reference_cells(True))
+                   for run in c.runs.values())
+
+    assert not any(mp.complete(c.id) or found(c) for c in todo)
+    first = todo[0]
+    key = {ident: item.key for ident, item in mp.items.items()}
+    mp.add([{"key": key[i]} for i in mp.needs[first.id]])
+    states = {c.id: (mp.complete(c.id), found(c)) for c in todo}
+    assert states[first.id] == (True, True)
+    assert all(done == ok for done, ok in states.values()), states
+    assert any(not done for done, _ in states.values())  # some maps read other runs: they still wait
+    mp.add([{"key": k} for k in key.values()])
+    assert all(mp.complete(c.id) and found(c) for c in todo)

@@ -12,8 +12,9 @@ condition maps (``harness/reproduce/maps.py``).
 Two phases in one process pool: first the runs above, the period bisections and the accuracy
 study; then, from the verdicts, the map runs of every claim that did not hold or held only
 under a condition (engine: every cell; ``analytic``: the corners and the paper's point),
-together with the paper figures, which need only the first phase's runs, and last the map
-figures. A map run whose resolved scenario equals a first-phase run's is not run again.
+together with the paper figures, which need only the first phase's runs, and each map's
+figure once its last run is in. A map run whose resolved scenario equals a first-phase run's is
+not run again.
 
 Runs (nominal and disturbed case each; the scenario files state every choice):
 
@@ -37,7 +38,7 @@ import json
 import math
 import os
 import time
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, as_completed, wait
 from pathlib import Path
 
 import numpy as np
@@ -301,18 +302,22 @@ class MapPlan:
             if r["metrics"] is not None and s["backend"] in MAP_BACKENDS and s["case"] == "nominal":
                 self.first[_config_key(s["backend"], s["scenario"], s["overrides"], cfg["duration"], memo)] = r
         self.where: dict = {}   # (backend, MapRun, horizon) -> identity
+        self.needs: dict = {}   # claim id -> the identities of its map's runs
         items: dict = {}
         for claim in todo:
             cmap = claim.condition_map
             h = cmap.horizon_of(quick)
+            needs = self.needs.setdefault(claim.id, set())
             for backend in MAP_BACKENDS:
                 cells = cmap.cells(quick) if backend == "engine" else cmap.reference_cells(quick)
                 for run in (run for c in cells for run in c.runs.values()):
                     if (backend, run, h) in self.where:
+                        needs.add(self.where[(backend, run, h)])
                         continue
                     over = tuple(run.overrides) + extra
                     ident = _config_key(backend, run.scenario, over, h, memo)
                     self.where[(backend, run, h)] = ident
+                    needs.add(ident)
                     if ident not in self.first and ident not in items:
                         digest = hashlib.sha256(ident.encode()).hexdigest()[:10]
                         items[ident] = MapItem(f"{run.scenario}-{backend}-{digest}", backend, run.scenario, over, h)
@@ -341,6 +346,10 @@ class MapPlan:
         by_key = {item.key: ident for ident, item in self.items.items()}
         for r in rows:
             self.results[by_key[r["key"]]] = r
+
+    def complete(self, claim_id: str) -> bool:
+        """Whether every run of the claim's map is in (made, reused, or failed with its error row)."""
+        return all(i in self.first or i in self.results for i in self.needs[claim_id])
 
     def lookup(self, backend: str, horizon: float):
         def find(run):
@@ -424,7 +433,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
     workers = workers or min(2, os.cpu_count() or 1)
     t0 = time.perf_counter()
     results, periods_out, acc, tracks = [], [], None, {}
-    figure_rows, map_plan, map_wall = [], None, 0.0
+    figure_rows, map_figure_rows, map_plan, map_wall = [], [], None, 0.0
     with pools.process_pool(workers, preload=PRELOAD) as pool, \
             _stopping_on_interrupt(pool):
         # While the forkserver imports the workers' modules (the first submit waits for them).
@@ -473,20 +482,38 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
         map_logs.mkdir(exist_ok=True)
         for fn, arg, _ in map_plan.jobs(workers):
             futs[pool.submit(fn, arg, str(map_logs))] = "map"
-        for done, fut in enumerate(as_completed(futs), 1):
-            kind = futs[fut]
-            res = fut.result()
-            if kind == "map":
-                map_plan.add(res)
-                map_wall += sum(r["wall"] for r in res)
-            else:
-                figure_rows += res
-            if progress:
-                progress(PHASE1_SHARE + (1 - PHASE1_SHARE) * done / len(futs))
-        # The map figures, drawn by the workers too (the maps' runs are all in).
-        maps_out = [map_json(c, quick, map_plan) for c in todo]
-        map_figure_rows = [row for fut in [pool.submit(_map_figure_job, maps_out[k::workers], str(out_dir))
-                                           for k in range(min(workers, len(maps_out)))] for row in fut.result()]
+        # Each map's figure is drawn by a worker as soon as the map's last run is in, while the
+        # other maps' runs go on (the figure of a map whose runs were all reused, at once).
+        maps_out, waiting = {}, {c.id: c for c in todo}
+        total = len(futs) + len(waiting)
+
+        def draw_complete_maps() -> set:
+            new = set()
+            for cid in [cid for cid in waiting if map_plan.complete(cid)]:
+                maps_out[cid] = map_json(waiting.pop(cid), quick, map_plan)
+                fut = pool.submit(_map_figure_job, [maps_out[cid]], str(out_dir))
+                futs[fut] = "map figure"
+                new.add(fut)
+            return new
+
+        pending, done = set(futs) | draw_complete_maps(), 0
+        while pending:
+            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                kind = futs[fut]
+                res = fut.result()
+                if kind == "map":
+                    map_plan.add(res)
+                    map_wall += sum(r["wall"] for r in res)
+                    pending |= draw_complete_maps()
+                elif kind == "map figure":
+                    map_figure_rows += res
+                else:
+                    figure_rows += res
+                done += 1
+                if progress:
+                    progress(PHASE1_SHARE + (1 - PHASE1_SHARE) * done / total)
+        maps_out = [maps_out[c.id] for c in todo]
     t2 = time.perf_counter()
     data = {"quick": quick, "config": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()},
             "workers": workers, "runs": sorted(results, key=_run_sort),
