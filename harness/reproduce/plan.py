@@ -30,6 +30,7 @@ bisection on a 0.5 s horizon, 3 × 3 maps (stated in the report).
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import functools
@@ -480,23 +481,29 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
                 and v.claim.condition_map is not None]
         map_plan = MapPlan(todo, quick, cfg, results, memo)
         map_logs.mkdir(exist_ok=True)
-        for fn, arg, _ in map_plan.jobs(workers):
-            futs[pool.submit(fn, arg, str(map_logs))] = "map"
         # Each map's figure is drawn by a worker as soon as the map's last run is in, while the
-        # other maps' runs go on (the figure of a map whose runs were all reused, at once).
+        # other maps' runs go on (the figure of a map whose runs were all reused, at once). The
+        # map runs are fed to the pool a few at a time: a job submitted waits behind every job
+        # submitted before it, and a figure must not wait for the runs of every other map.
+        backlog = collections.deque(map_plan.jobs(workers))
         maps_out, waiting = {}, {c.id: c for c in todo}
-        total = len(futs) + len(waiting)
+        total = len(futs) + len(backlog) + len(waiting)
 
-        def draw_complete_maps() -> set:
-            new = set()
+        def submit(fn, *args, kind: str):
+            fut = pool.submit(fn, *args)
+            futs[fut] = kind
+            return fut
+
+        def feed(pending: set) -> None:
+            while backlog and sum(futs[f] == "map" for f in pending) < workers + 1:
+                fn, arg, _ = backlog.popleft()
+                pending.add(submit(fn, arg, str(map_logs), kind="map"))
             for cid in [cid for cid in waiting if map_plan.complete(cid)]:
                 maps_out[cid] = map_json(waiting.pop(cid), quick, map_plan)
-                fut = pool.submit(_map_figure_job, [maps_out[cid]], str(out_dir))
-                futs[fut] = "map figure"
-                new.add(fut)
-            return new
+                pending.add(submit(_map_figure_job, [maps_out[cid]], str(out_dir), kind="map figure"))
 
-        pending, done = set(futs) | draw_complete_maps(), 0
+        pending, done = set(futs), 0
+        feed(pending)
         while pending:
             finished, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
@@ -505,7 +512,6 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
                 if kind == "map":
                     map_plan.add(res)
                     map_wall += sum(r["wall"] for r in res)
-                    pending |= draw_complete_maps()
                 elif kind == "map figure":
                     map_figure_rows += res
                 else:
@@ -513,6 +519,7 @@ def reproduce(out_dir: Path, quick: bool = False, workers: int | None = None, pr
                 done += 1
                 if progress:
                     progress(PHASE1_SHARE + (1 - PHASE1_SHARE) * done / total)
+            feed(pending)
         maps_out = [maps_out[c.id] for c in todo]
     t2 = time.perf_counter()
     data = {"quick": quick, "config": {k: list(v) if isinstance(v, tuple) else v for k, v in cfg.items()},
