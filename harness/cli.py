@@ -562,8 +562,32 @@ def _checked_stdout():
         sys.stdout = inner
 
 
+_EXIT_HOOK: list = []
+
+
+def _no_collection_at_exit() -> None:
+    """The command's last exit hook: every object still alive is left out of the interpreter's
+    final garbage collections (``gc.freeze``).
+
+    Those collections walk every object of numba's type system, MuJoCo's bindings and the
+    command's data, to free memory the process's end frees anyway: most of a command's exit
+    (``bench/pool_exit_bench.py``). Everything the command writes is written and closed before
+    it returns, and the standard streams are flushed after the exit hooks. What the skipped
+    collections would have done is run the finalizers of objects caught in reference cycles,
+    which Python does not promise at exit either.
+    """
+    import gc
+
+    gc.freeze()
+
+
 def main(argv=None) -> int:
     """Runs one command; SIGINT and SIGTERM are interrupts (``el_harness.signals``): 130 or 143."""
+    if not _EXIT_HOOK:
+        import atexit
+
+        atexit.register(_no_collection_at_exit)  # first registered: the last to run
+        _EXIT_HOOK.append(_no_collection_at_exit)
     signals.quiet_exit()
     with signals.command() as scope:
         parser = build_parser()
