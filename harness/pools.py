@@ -90,11 +90,18 @@ def process_pool(workers: int, *, preload: tuple[str, ...] = (), stop_on_signal:
 
 
 def _start_worker(stop_on_signal: bool) -> None:
-    """A worker's initializer: its signal handling (see :func:`process_pool`), and its compile
-    lines said whole, each when its compile ends: the workers share one stderr, where two
-    half-lines (``compiling X ...`` now, `` 3.3 s`` later) would interleave."""
+    """A worker's initializer: its signal handling (see :func:`process_pool`), its compile
+    lines said whole, each when its compile ends (the workers share one stderr, where two
+    half-lines, ``compiling X ...`` now and `` 3.3 s`` later, would interleave), and what it
+    inherited from the forkserver frozen out of its garbage collections (``gc.freeze``, as
+    Python's documentation advises for a forked process): the modules the forkserver preloaded,
+    numba's type system among them, are never garbage, and every full collection of the
+    worker's own objects would walk them again."""
+    import gc
+
     from el_harness import _compiling
 
+    gc.freeze()
     _compiling.whole_lines()
     if stop_on_signal:
         signals.stop_workers_on_signal()

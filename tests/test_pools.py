@@ -113,6 +113,18 @@ def test_the_forkserver_runs_its_preloads_exit_hooks_and_skips_their_tear_down(t
     assert int(worker) not in by_pid and list(by_pid.values()) == [["imported", "hook"]], by_pid
 
 
+def test_a_worker_leaves_what_it_inherited_out_of_its_collections():
+    """Each full collection in a worker walked every object the forkserver had imported (the
+    reproduction's workers: ~0.5 s of collections in a quick reproduction)."""
+    import gc
+
+    from el_harness import pools
+
+    with pools.process_pool(1) as pool:
+        frozen = pool.submit(gc.get_freeze_count).result()
+    assert frozen > 1000 and gc.get_freeze_count() == 0  # this process (no worker) freezes nothing
+
+
 def says_whole_lines() -> bool:
     from el_harness import _compiling
 
