@@ -114,8 +114,8 @@ def test_the_forkserver_runs_its_preloads_exit_hooks_and_skips_their_tear_down(t
 
 
 def test_a_worker_leaves_what_it_inherited_out_of_its_collections():
-    """Each full collection in a worker walked every object the forkserver had imported (the
-    reproduction's workers: ~0.5 s of collections in a quick reproduction)."""
+    """Each full collection in a worker walked every object the forkserver had imported: ~0.2 s
+    each in a reproduction's worker (``bench/worker_gc_bench.py``)."""
     import gc
 
     from el_harness import pools
